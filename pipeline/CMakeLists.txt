@@ -28,7 +28,7 @@ if(NOT git_rc EQUAL 0)
 endif()
 
 add_library(farm_pipeline src/plot.cpp src/camera_spec.cpp src/bridge.cpp src/render_bridge.cpp
-                          src/render_command.cpp src/corpus.cpp src/farm.cpp src/video.cpp src/preview.cpp
+                          src/render_command.cpp src/corpus.cpp src/farm.cpp src/cluster.cpp src/video.cpp src/preview.cpp
                           ${FARM_EMBEDDED})
 add_library(farm::pipeline ALIAS farm_pipeline)
 target_include_directories(farm_pipeline PUBLIC include)

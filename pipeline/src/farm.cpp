@@ -33,6 +33,7 @@
 #include <farm/skin/humanoid.h>
 
 #include "clip_render.h"
+#include "dataset.h"
 
 #ifndef FARM_GIT_REVISION
 #define FARM_GIT_REVISION "unknown"
@@ -57,6 +58,10 @@ const char* const kH36m17[17] = {"pelvis",  "r_hip",      "r_knee",  "r_ankle", 
                                  "l_knee",  "l_ankle",    "spine",   "thorax",  "neck_nose",
                                  "head",    "l_shoulder", "l_elbow", "l_wrist", "r_shoulder",
                                  "r_elbow", "r_wrist"};
+
+}  // namespace
+
+namespace detail {
 
 std::string sha256_file(const fs::path& p) {
   Result<std::string> bytes = read_file(p);
@@ -105,6 +110,12 @@ bool entry_verifies(const fs::path& dir, const json& e) {
     if (sha256_file(dir / it.key()) != it.value().get<std::string>()) return false;
   return true;
 }
+
+}  // namespace detail
+
+namespace {
+
+using namespace detail;
 
 // Keeps the first `frames` frames of a clip.
 void truncate_clip(sim::Clip& c, int frames) {
@@ -313,7 +324,9 @@ ClipOutcome Farm::render_clip(const ClipPlan& plan) {
   const std::string split = pick_split(spec_, *draws, plan.seed);
 
   // Everything is written into a hidden temporary folder, renamed into place when complete.
-  const fs::path tmp = dir_ / "clips" / fmt::format(".{}.tmp-{}", plan.id, ::getpid());
+  char host[256] = {};
+  if (::gethostname(host, sizeof host - 1) != 0) host[0] = 0;
+  const fs::path tmp = dir_ / "clips" / fmt::format(".{}.tmp-{}-{}", plan.id, host, ::getpid());
   const fs::path final_dir = dir_ / "clips" / plan.id;
   std::error_code ec;
   fs::remove_all(tmp, ec);
@@ -671,6 +684,10 @@ Status write_report(const fs::path& dir, const std::map<int, json>& entries) {
                      dir / "report" / "coverage.png");
 }
 
+}  // namespace
+
+namespace detail {
+
 json dataset_json(const CorpusSpec& spec, const std::vector<ClipPlan>& plan) {
   json ids = json::array();
   for (const ClipPlan& c : plan) ids.push_back(c.id);
@@ -719,7 +736,43 @@ Result<CorpusSpec> load_spec(const std::string& path) {
   return parse_corpus_spec(*text, path, fs::absolute(path).parent_path());
 }
 
-}  // namespace
+Status open_dataset(const CorpusSpec& spec, const std::vector<ClipPlan>& plan,
+                    const fs::path& dir) {
+  std::error_code ec;
+  fs::create_directories(dir / "clips", ec);
+  if (ec) return fail("--out", fmt::format("cannot create '{}': {}", dir.string(), ec.message()));
+  // One DIR, one spec.
+  const fs::path dataset = dir / "dataset.json";
+  if (fs::exists(dataset)) {
+    Result<json> d = read_json(dataset);
+    if (!d.ok()) return d.error();
+    if ((*d).value("spec_hash", std::string()) != spec.hash)
+      return fail("--out",
+                  fmt::format("'{}' holds the dataset of another spec (hash {} ≠ {}); "
+                              "use another folder",
+                              dir.string(), (*d).value("spec_hash", std::string("?")), spec.hash));
+  } else if (Status s = write_json(dataset, dataset_json(spec, plan)); !s.ok()) {
+    return s.error();
+  }
+  return write_json(dir / "provenance.json", provenance_json(spec));
+}
+
+std::map<int, json> all_manifest_entries(const fs::path& dir, const fs::path& first) {
+  std::map<int, json> out = read_manifest(first);
+  std::vector<fs::path> files;
+  std::error_code ec;
+  for (const fs::directory_entry& e : fs::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("manifest", 0) == 0 && e.path().extension() == ".jsonl" && e.path() != first)
+      files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());
+  for (const fs::path& f : files)
+    for (auto& [i, j] : read_manifest(f)) out.emplace(i, std::move(j));
+  return out;
+}
+
+}  // namespace detail
 
 Result<FarmSummary> run_farm(const FarmArgs& args) {
   if (args.shard_count < 1)
@@ -742,42 +795,42 @@ Result<FarmSummary> run_farm(const FarmArgs& args) {
   if (args.only_clip && (*args.only_clip < 0 || *args.only_clip >= static_cast<int>(plan.size())))
     return fail("--only", fmt::format("clip {} is outside [0, {})", *args.only_clip, plan.size()));
   const fs::path dir = args.out_dir;
+  if (Status s = open_dataset(*spec, plan, dir); !s.ok()) return s.error();
+  // Leftovers of a killed run of this shard (other shards may be writing into DIR right now).
   std::error_code ec;
-  fs::create_directories(dir / "clips", ec);
-  if (ec) return fail("--out", fmt::format("cannot create '{}': {}", dir.string(), ec.message()));
-  // One DIR, one spec.
-  const fs::path dataset = dir / "dataset.json";
-  if (fs::exists(dataset)) {
-    Result<json> d = read_json(dataset);
-    if (!d.ok()) return d.error();
-    if ((*d).value("spec_hash", std::string()) != spec->hash)
-      return fail("--out",
-                  fmt::format("'{}' holds the dataset of another spec (hash {} ≠ {}); "
-                              "use another folder",
-                              dir.string(), (*d).value("spec_hash", std::string("?")), spec->hash));
-  } else if (Status s = write_json(dataset, dataset_json(*spec, plan)); !s.ok()) {
-    return s.error();
+  std::set<std::string> mine;
+  for (const ClipPlan& c : plan)
+    if (c.index % args.shard_count == args.shard_index) mine.insert(c.id);
+  for (const fs::directory_entry& e : fs::directory_iterator(dir / "clips", ec)) {
+    const std::string name = e.path().filename().string();
+    const std::size_t tmp = name.find(".tmp-");
+    if (name.rfind('.', 0) == 0 && tmp != std::string::npos && mine.count(name.substr(1, tmp - 1)))
+      fs::remove_all(e.path(), ec);
   }
-  if (Status s = write_json(dir / "provenance.json", provenance_json(*spec)); !s.ok())
-    return s.error();
-  // Leftovers of a killed run.
-  for (const fs::directory_entry& e : fs::directory_iterator(dir / "clips", ec))
-    if (e.path().filename().string().rfind('.', 0) == 0) fs::remove_all(e.path(), ec);
 
   std::unique_ptr<tbb::global_control> threads;
   if (args.threads > 0)
     threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
                                                     static_cast<std::size_t>(args.threads));
   const fs::path manifest = dir / manifest_name(args.shard_index, args.shard_count);
-  std::map<int, json> entries = read_manifest(manifest);
+  // Finished clips: this shard's manifest first, then any other (a merged manifest.jsonl, the
+  // manifests of another shard count); entries found elsewhere are copied into this one.
+  const std::map<int, json> known = all_manifest_entries(dir, manifest);
+  std::map<int, json> entries;
+  for (const ClipPlan& c : plan) {
+    auto it = known.find(c.index);
+    if (c.index % args.shard_count == args.shard_index && it != known.end() &&
+        it->second.value("id", std::string()) == c.id)
+      entries[c.index] = it->second;
+  }
   FarmSummary sum;
   std::vector<const ClipPlan*> todo;
   for (const ClipPlan& c : plan) {
     if (c.index % args.shard_count != args.shard_index) continue;
     if (args.only_clip && c.index != *args.only_clip) continue;
     ++sum.planned;
-    auto it = entries.find(c.index);
-    if (it != entries.end() && it->second.value("id", std::string()) == c.id &&
+    auto it = known.find(c.index);
+    if (it != known.end() && it->second.value("id", std::string()) == c.id &&
         entry_verifies(dir, it->second)) {
       ++sum.skipped;
       continue;

@@ -21,6 +21,7 @@
 #include <farm/camera/sampling.h>
 #include <farm/pipeline/bridge.h>
 #include <farm/pipeline/camera_spec.h>
+#include <farm/pipeline/cluster.h>
 #include <farm/pipeline/farm.h>
 #include <farm/pipeline/plot.h>
 #include <farm/pipeline/render_command.h>
@@ -799,6 +800,39 @@ int main(int argc, char** argv) {
   std::string verify_dir;
   CLI::App* verify = app.add_subcommand("verify", "Re-check a dataset: checksums, labels, QA");
   verify->add_option("dir", verify_dir, "Dataset folder")->required();
+  pipeline::SlurmArgs sa;
+  CLI::App* slurm = app.add_subcommand(
+      "slurm", "Write (and --submit) a Slurm job array of farm shards plus a merge + verify job");
+  slurm->add_option("--spec", sa.spec, "Corpus spec JSON (default: the embedded default spec)");
+  slurm->add_option("--out", sa.out_dir, "Dataset folder (on storage every node sees)")->required();
+  slurm->add_option("--shards", sa.shards, "N: array tasks 0..N-1")->required();
+  slurm->add_option("--partition", sa.partition, "sbatch --partition");
+  slurm->add_option("--time", sa.time, "sbatch --time per task (e.g. 02:00:00)");
+  slurm->add_option("--cpus-per-task", sa.cpus_per_task, "sbatch --cpus-per-task (= --threads)")
+      ->default_val(2);
+  slurm->add_option("--mem", sa.mem, "sbatch --mem per task (e.g. 4G)");
+  slurm->add_option("--account", sa.account, "sbatch --account");
+  slurm->add_option("--qos", sa.qos, "sbatch --qos");
+  slurm
+      ->add_option("--max-running", sa.array_parallel,
+                   "At most this many array tasks at once (--array=...%K); 0: no limit")
+      ->default_val(0);
+  slurm->add_flag("--submit", sa.submit, "Submit with sbatch and print the job ids");
+  slurm->add_flag("--missing", sa.missing_only,
+                  "Only the tasks whose shard has missing clips (after a failure or scancel)");
+  slurm->add_option("--sbatch", sa.sbatch, "The sbatch program")->default_val("sbatch");
+  slurm->add_option("--actionfarm", sa.actionfarm,
+                    "The actionfarm binary the tasks run (default: this one)");
+  std::string status_dir;
+  int status_shards = 0;
+  bool status_json = false, status_verify = false;
+  CLI::App* status = app.add_subcommand(
+      "status", "Clips done / missing per shard of a dataset folder (exit 1 while incomplete)");
+  status->add_option("dir", status_dir, "Dataset folder")->required();
+  status->add_option("--shards", status_shards, "N (default: from slurm/jobs.json or manifests)")
+      ->default_val(0);
+  status->add_flag("--json", status_json, "One JSON object instead of text");
+  status->add_flag("--verify", status_verify, "Hash every finished clip's files (slow)");
 
   try {
     app.parse(argc, argv);
@@ -842,6 +876,64 @@ int main(int argc, char** argv) {
     for (const std::string& p : *r) std::fprintf(stderr, "verify: %s\n", p.c_str());
     std::printf("verify: %s: %zu problem(s)\n", verify_dir.c_str(), r->size());
     return r->empty() ? kExitOk : 1;
+  }
+  if (*slurm) {
+    Result<pipeline::SlurmJobs> r = pipeline::slurm_command(sa);
+    if (!r.ok()) return report(r.error());
+    std::printf("slurm: wrote %s and %s\n", r->farm_script.c_str(), r->merge_script.c_str());
+    if (!sa.submit) {
+      if (!r->sbatch_array.empty()) std::printf("submit with:\n  %s\n", r->sbatch_array.c_str());
+      std::printf("  %s\n", r->sbatch_merge.c_str());
+    } else {
+      if (!r->array_job.empty())
+        std::printf("slurm: array job %s (%zu task(s)), merge job %s (afterok)\n",
+                    r->array_job.c_str(), r->tasks.size(), r->merge_job.c_str());
+      else
+        std::printf("slurm: no shard has missing clips; merge job %s\n", r->merge_job.c_str());
+    }
+    return kExitOk;
+  }
+  if (*status) {
+    Result<pipeline::DatasetStatus> r =
+        pipeline::dataset_status(status_dir, status_shards, status_verify);
+    if (!r.ok()) return report(r.error());
+    const pipeline::DatasetStatus& st = *r;
+    if (status_json) {
+      nlohmann::json shards = nlohmann::json::array();
+      for (const pipeline::ShardStatus& s : st.shards)
+        shards.push_back(
+            {{"index", s.index}, {"planned", s.planned}, {"done", s.done}, {"missing", s.missing}});
+      std::printf("%s\n", nlohmann::json({{"name", st.name},
+                                          {"spec_hash", st.spec_hash},
+                                          {"total", st.total},
+                                          {"done", st.done},
+                                          {"shard_count", st.shard_count},
+                                          {"shards", shards},
+                                          {"missing", st.missing},
+                                          {"in_progress", st.in_progress},
+                                          {"checksum_failures", st.failed},
+                                          {"merged", st.merged}})
+                              .dump()
+                              .c_str());
+    } else {
+      std::printf("%s: dataset '%s' (spec %s): %d/%d clips done, %zu missing%s\n",
+                  status_dir.c_str(), st.name.c_str(), st.spec_hash.substr(0, 12).c_str(), st.done,
+                  st.total, st.missing.size(), st.merged ? ", merged" : "");
+      for (const pipeline::ShardStatus& s : st.shards) {
+        std::string miss;
+        for (std::size_t i = 0; i < s.missing.size() && i < 8; ++i) {
+          if (!miss.empty()) miss += ", ";
+          miss += s.missing[i];
+        }
+        if (s.missing.size() > 8) miss += fmt::format(", ... ({} more)", s.missing.size() - 8);
+        std::printf("  shard %d/%d: %d/%d done%s%s\n", s.index, st.shard_count, s.done, s.planned,
+                    miss.empty() ? "" : "; missing: ", miss.c_str());
+      }
+      for (const std::string& p : st.in_progress)
+        std::printf("  in progress or left by a killed task: %s\n", p.c_str());
+      for (const std::string& f : st.failed) std::printf("  checksum mismatch: %s\n", f.c_str());
+    }
+    return st.done == st.total && st.failed.empty() ? kExitOk : 1;
   }
   if (*render) {
     ra.width = width;

@@ -13,7 +13,11 @@ namespace farm {
 
 Status write_file_atomic(const std::filesystem::path& path, std::string_view bytes) {
   std::string target = path.string();
-  std::string tmp = target + ".tmp-" + std::to_string(::getpid());
+  // Host and pid in the temporary name: writers on other machines may share the folder (a
+  // cluster's shared storage).
+  char host[256] = {};
+  if (::gethostname(host, sizeof host - 1) != 0) host[0] = 0;
+  std::string tmp = target + ".tmp-" + host + "-" + std::to_string(::getpid());
   int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) return fail(target, std::string("cannot write: ") + std::strerror(errno));
   const char* p = bytes.data();

@@ -37,10 +37,29 @@ constexpr double kSkyRadiancePerKcd = 0.1;
 
 double luminance(double r, double g, double b) { return kLumR * r + kLumG * g + kLumB * b; }
 
-// Index i with cdf[i] ≤ u < cdf[i + 1] for u in [0, cdf[n]); zero-width intervals are never
-// returned because upper_bound skips them.
-int find_interval(const float* cdf, int n, float u) {
-  const float* it = std::upper_bound(cdf, cdf + n + 1, u);
+// The number of guide cells for a CDF over n intervals: a power of two (so that u · cells and
+// g / cells are exact in float) near n, capped so that a huge map's guide stays small.
+int guide_cells(int n) {
+  int g = 1;
+  while (g < n && g < 1024) g *= 2;
+  return g;
+}
+
+// guide[g] = the upper_bound position (into cdf[0..n]) of g / cells, for g = 0..cells. For u in
+// [g / cells, (g + 1) / cells), upper_bound(u) lies in [guide[g], guide[g + 1]] (it is monotone
+// in u), so searching that range alone returns exactly what a search over the whole table does.
+void build_guide(const float* cdf, int n, int cells, std::uint32_t* guide) {
+  for (int g = 0; g <= cells; ++g) {
+    const float u = static_cast<float>(g) / static_cast<float>(cells);
+    guide[g] = static_cast<std::uint32_t>(std::upper_bound(cdf, cdf + n + 1, u) - cdf);
+  }
+}
+
+// Index i with cdf[i] ≤ u < cdf[i + 1] for u in [0, 1) = [0, cdf[n]); zero-width intervals are
+// never returned because upper_bound skips them.
+int find_interval_guided(const float* cdf, int n, const std::uint32_t* guide, int cells, float u) {
+  const auto g = std::min(static_cast<int>(u * static_cast<float>(cells)), cells - 1);
+  const float* it = std::upper_bound(cdf + guide[g], cdf + guide[g + 1], u);
   const auto i = static_cast<int>(it - cdf) - 1;
   return std::clamp(i, 0, n - 1);
 }
@@ -223,6 +242,14 @@ Result<Environment> Environment::from_image(const Image& equirect, float scale, 
     cdf[w] = 1.0f;
   }
   env.row_cdf_[h] = 1.0f;
+  env.row_cells_ = guide_cells(h);
+  env.col_cells_ = guide_cells(w);
+  env.row_guide_.assign(static_cast<std::size_t>(env.row_cells_) + 1, 0u);
+  env.col_guide_.assign(static_cast<std::size_t>(h) * (env.col_cells_ + 1), 0u);
+  build_guide(env.row_cdf_.data(), h, env.row_cells_, env.row_guide_.data());
+  for (int y = 0; y < h; ++y)
+    build_guide(&env.col_cdf_[static_cast<std::size_t>(y) * (w + 1)], w, env.col_cells_,
+                &env.col_guide_[static_cast<std::size_t>(y) * (env.col_cells_ + 1)]);
   return env;
 }
 
@@ -252,10 +279,11 @@ EnvSample Environment::sample(float u1, float u2) const {
   if (!(func_integral_ > 0.0f)) return s;  // all black: pdf 0, radiance 0
 
   // u1 picks the row on the marginal, u2 the column on that row's conditional.
-  const int y = find_interval(row_cdf_.data(), height_, u1);
+  const int y = find_interval_guided(row_cdf_.data(), height_, row_guide_.data(), row_cells_, u1);
   const float dv = (u1 - row_cdf_[y]) / (row_cdf_[y + 1] - row_cdf_[y]);
   const float* cdf = &col_cdf_[static_cast<std::size_t>(y) * (width_ + 1)];
-  const int x = find_interval(cdf, width_, u2);
+  const int x = find_interval_guided(
+      cdf, width_, &col_guide_[static_cast<std::size_t>(y) * (col_cells_ + 1)], col_cells_, u2);
   const float du = (u2 - cdf[x]) / (cdf[x + 1] - cdf[x]);
 
   const float x_px = static_cast<float>(x) + std::min(du, kOneMinusEpsilon);

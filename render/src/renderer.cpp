@@ -75,6 +75,14 @@ struct Bsdf {
   float grazing;  // Fresnel rise toward grazing, mix(specular, 1, metallic)
   float alpha;
   float p_spec;  // probability of sampling the specular lobe
+  // Terms of bsdf_eval() that depend on the outgoing direction only, computed once per vertex
+  // by set_wo() with the same operations bsdf_eval() would repeat for every light and the BSDF
+  // sample.
+  Vec3f wo{0.0f};          // local outgoing direction
+  float a2 = 0.0f;         // alpha²
+  float g1_wo = 0.0f;      // smith_g1(wo.z, a2)
+  float v_wo = 0.0f;       // sqrt(wo.z² (1 − a2) + a2), the wo factor of smith_v
+  float four_wo_z = 1.0f;  // 4 wo.z
 };
 
 Vec3f to_local(const Bsdf& s, Vec3f w) {
@@ -98,9 +106,9 @@ float smith_g1(float nv, float a2) {
   return 2.0f * nv / (nv + std::sqrt(a2 + (1.0f - a2) * nv * nv));
 }
 
-// Height-correlated Smith visibility V = G2 / (4 NL NV).
-float smith_v(float nl, float nv, float a2) {
-  const float gv = nl * std::sqrt(nv * nv * (1.0f - a2) + a2);
+// Height-correlated Smith visibility V = G2 / (4 NL NV), with v_nv = sqrt(nv² (1 − a2) + a2).
+float smith_v(float nl, float nv, float v_nv, float a2) {
+  const float gv = nl * v_nv;
   const float gl = nv * std::sqrt(nl * nl * (1.0f - a2) + a2);
   return 0.5f / (gv + gl);
 }
@@ -119,23 +127,33 @@ Bsdf make_bsdf(Vec3f ns, Vec3f base, const Material& m, float nv) {
   const float fd = luminance(s.diffuse) * (1.0f - fs);
   s.p_spec = fs + fd > 0.0f ? std::clamp(fs / (fs + fd), 0.05f, 0.95f) : 0.5f;
   if (fs == 0.0f) s.p_spec = 0.0f;  // no specular lobe at all
+  s.a2 = s.alpha * s.alpha;
   return s;
 }
 
-// f · cos and the sampling density (solid angle) of wi given wo (local, z = normal).
-void bsdf_eval(const Bsdf& s, Vec3f wo, Vec3f wi, Vec3f& f_cos, float& pdf) {
+void set_wo(Bsdf& s, Vec3f wo) {
+  s.wo = wo;
+  if (wo.z <= 0.0f) return;  // bsdf_eval() and bsdf_sample() return before reading the rest
+  s.g1_wo = smith_g1(wo.z, s.a2);
+  s.v_wo = std::sqrt(wo.z * wo.z * (1.0f - s.a2) + s.a2);
+  s.four_wo_z = 4.0f * wo.z;
+}
+
+// f · cos and the sampling density (solid angle) of wi given s.wo (local, z = normal).
+void bsdf_eval(const Bsdf& s, Vec3f wi, Vec3f& f_cos, float& pdf) {
   f_cos = Vec3f(0.0f);
   pdf = 0.0f;
+  const Vec3f wo = s.wo;
   if (wo.z <= 0.0f || wi.z <= 0.0f) return;
   const Vec3f h = glm::normalize(wo + wi);
-  const float a2 = s.alpha * s.alpha;
+  const float a2 = s.a2;
   const float vh = std::max(glm::dot(wo, h), 0.0f);
   const Vec3f f = schlick(s.f0, vh, s.grazing);
   const float d = ggx_d(h.z, a2);
-  const Vec3f spec = f * (d * smith_v(wi.z, wo.z, a2));
+  const Vec3f spec = f * (d * smith_v(wi.z, wo.z, s.v_wo, a2));
   const Vec3f diff = (Vec3f(1.0f) - f) * s.diffuse * (1.0f / kPiF);
   f_cos = (spec + diff) * wi.z;
-  const float pdf_spec = smith_g1(wo.z, a2) * d / (4.0f * wo.z);
+  const float pdf_spec = s.g1_wo * d / s.four_wo_z;
   const float pdf_diff = wi.z / kPiF;
   pdf = s.p_spec * pdf_spec + (1.0f - s.p_spec) * pdf_diff;
 }
@@ -276,6 +294,7 @@ Vec3f trace(const PixelContext& c, Sampler& smp, Vec3f org, Vec3f dir, float tim
     const float nv = glm::dot(sp.ns, wo_w);
     Bsdf bsdf = make_bsdf(sp.ns, sp.base, mat, std::max(nv, 1e-4f));
     const Vec3f wo = to_local(bsdf, wo_w);
+    set_wo(bsdf, wo);
     const Vec3f p_off = offset(sp.p, sp.ng);
     // At the last vertex no BSDF ray follows, so light sampling carries the whole direct light
     // (weight 1); before it, light and BSDF sampling share it by the power heuristic.
@@ -292,7 +311,7 @@ Vec3f trace(const PixelContext& c, Sampler& smp, Vec3f org, Vec3f dir, float tim
         if (glm::dot(wi_w, sp.ng) > 0.0f) {
           Vec3f f;
           float pdf_b;
-          bsdf_eval(bsdf, wo, to_local(bsdf, wi_w), f, pdf_b);
+          bsdf_eval(bsdf, to_local(bsdf, wi_w), f, pdf_b);
           if (max3(f) > 0.0f) {
             ++c.stats->shadow_rays;
             if (!c.scene_api->occluded(p_off, wi_w, 0.0f, kInf, time))
@@ -309,7 +328,7 @@ Vec3f trace(const PixelContext& c, Sampler& smp, Vec3f org, Vec3f dir, float tim
         if (es.pdf > 0.0f && glm::dot(es.direction, sp.ng) > 0.0f) {
           Vec3f f;
           float pdf_b;
-          bsdf_eval(bsdf, wo, to_local(bsdf, es.direction), f, pdf_b);
+          bsdf_eval(bsdf, to_local(bsdf, es.direction), f, pdf_b);
           if (max3(f) > 0.0f && max3(es.radiance) > 0.0f) {
             ++c.stats->shadow_rays;
             if (!c.scene_api->occluded(p_off, es.direction, 0.0f, kInf, time))
@@ -333,7 +352,7 @@ Vec3f trace(const PixelContext& c, Sampler& smp, Vec3f org, Vec3f dir, float tim
       if (cos_l <= 0.0f || glm::dot(d, sp.ng) <= 0.0f) continue;
       Vec3f f;
       float pdf_b;
-      bsdf_eval(bsdf, wo, to_local(bsdf, d), f, pdf_b);
+      bsdf_eval(bsdf, to_local(bsdf, d), f, pdf_b);
       if (max3(f) <= 0.0f) continue;
       const float pdf_l = dist2 / (area * cos_l);
       ++c.stats->shadow_rays;
@@ -355,7 +374,7 @@ Vec3f trace(const PixelContext& c, Sampler& smp, Vec3f org, Vec3f dir, float tim
     if (glm::dot(wi_w, sp.ng) <= 0.0f) break;
     Vec3f f;
     float pdf_b;
-    bsdf_eval(bsdf, wo, wi, f, pdf_b);
+    bsdf_eval(bsdf, wi, f, pdf_b);
     if (!(pdf_b > 0.0f) || max3(f) <= 0.0f) break;
     beta *= f / pdf_b;
     if (depth >= 2) {
@@ -502,21 +521,57 @@ void RenderJob::run() const {
           ts = RenderStats{};
           PixelContext ctx{&s, scene, &st, &ts};
           const int x0 = (tile % tiles_x) * kTile, y0 = (tile / tiles_x) * kTile;
-          for (int y = y0; y < std::min(y0 + kTile, height); ++y) {
-            for (int x = x0; x < std::min(x0 + kTile, width); ++x) {
-              const std::uint64_t pixel_seed =
-                  mix64(st.seed ^ mix64(static_cast<std::uint64_t>(y) * width + x));
-              Vec3f sum(0.0f);
-              float covered = 0.0f;
-              for (int k = 0; k < st.samples_per_pixel; ++k) {
-                Sampler smp(pixel_seed, static_cast<std::uint32_t>(k));
-                const Vec2f jitter = smp.next2();
-                const Vec2f lens = smp.next2();
-                const float u_time = smp.next1();
-                const float time = st.motion_blur ? u_time : 0.0f;
-                const Vec2f pix(static_cast<float>(x) + jitter.x, static_cast<float>(y) + jitter.y);
-                Vec2f xy;
-                if (!normalised(fb, in, pix.x, pix.y, xy)) continue;  // beyond the lens' fold
+          const int tw = std::min(x0 + kTile, width) - x0, th = std::min(y0 + kTile, height) - y0;
+          const int tile_pixels = tw * th;
+          // Per-pixel accumulators of the tile. Camera rays go to Embree kPacket at a time, in
+          // (pixel, sample) order: one pixel's samples at high spp, a row of pixels at 1 spp, so
+          // the packets are coherent; then each path is traced in that same order, so a pixel
+          // sums its samples in sample order exactly as one ray at a time would.
+          Vec3f sum[kTile * kTile];
+          float covered[kTile * kTile];
+          std::fill_n(sum, tile_pixels, Vec3f(0.0f));
+          std::fill_n(covered, tile_pixels, 0.0f);
+          struct Item {
+            int pixel;  // in the tile
+            Sampler smp;
+            Vec2f pix;
+          };
+          std::optional<Item> items[kPacket];
+          bool valid[kPacket];
+          Vec3f org[kPacket], dir[kPacket];
+          float time[kPacket];
+          Hit hits[kPacket];
+          int n = 0;
+          auto flush = [&] {
+            intersect_packet(s, n, valid, org, dir, time, hits);
+            for (int i = 0; i < n; ++i) {
+              if (!valid[i]) continue;
+              Item& it = *items[i];
+              ++ts.camera_rays;
+              if (!hits[i].hit) {
+                sum[it.pixel] += background(st, s, dir[i], it.pix, width, height);
+                continue;
+              }
+              if (s.meshes[hits[i].mesh].foreground) covered[it.pixel] += 1.0f;
+              sum[it.pixel] += trace(ctx, it.smp, org[i], dir[i], time[i], hits[i]);
+            }
+            n = 0;
+          };
+          for (int p = 0; p < tile_pixels; ++p) {
+            const int x = x0 + p % tw, y = y0 + p / tw;
+            const std::uint64_t pixel_seed =
+                mix64(st.seed ^ mix64(static_cast<std::uint64_t>(y) * width + x));
+            for (int k = 0; k < st.samples_per_pixel; ++k) {
+              Item& it = items[n].emplace(
+                  Item{p, Sampler(pixel_seed, static_cast<std::uint32_t>(k)), Vec2f(0.0f)});
+              const Vec2f jitter = it.smp.next2();
+              const Vec2f lens = it.smp.next2();
+              const float u_time = it.smp.next1();
+              time[n] = st.motion_blur ? u_time : 0.0f;
+              it.pix = Vec2f(static_cast<float>(x) + jitter.x, static_cast<float>(y) + jitter.y);
+              Vec2f xy;
+              valid[n] = normalised(fb, in, it.pix.x, it.pix.y, xy);  // false beyond the fold
+              if (valid[n]) {
                 Vec3f d_cam(xy.x, xy.y, 1.0f);
                 Vec3f o_cam(0.0f);
                 if (st.aperture_radius_m > 0.0f) {
@@ -526,41 +581,52 @@ void RenderJob::run() const {
                   o_cam = Vec3f(rr * std::cos(phi), rr * std::sin(phi), 0.0f);
                   d_cam = d_cam * st.focus_distance_m - o_cam;
                 }
-                const Vec3f dir = glm::normalize(cf.world_from_camera * d_cam);
-                const Vec3f org = cf.center + cf.world_from_camera * o_cam;
-                ++ts.camera_rays;
-                const Hit h = scene->intersect(org, dir, 0.0f, kInf, time);
-                if (!h.hit) {
-                  sum += background(st, s, dir, pix, width, height);
-                  continue;
-                }
-                if (s.meshes[h.mesh].foreground) covered += 1.0f;
-                sum += trace(ctx, smp, org, dir, time, h);
+                dir[n] = glm::normalize(cf.world_from_camera * d_cam);
+                org[n] = cf.center + cf.world_from_camera * o_cam;
               }
-              float* px = &fb.rgba.pixels[fb.rgba.index(x, y)];
-              px[0] = sum.x * inv_spp;
-              px[1] = sum.y * inv_spp;
-              px[2] = sum.z * inv_spp;
-              px[3] = covered * inv_spp;
+              if (++n == kPacket) flush();
+            }
+          }
+          if (n > 0) flush();
+          for (int p = 0; p < tile_pixels; ++p) {
+            const int x = x0 + p % tw, y = y0 + p / tw;
+            float* px = &fb.rgba.pixels[fb.rgba.index(x, y)];
+            px[0] = sum[p].x * inv_spp;
+            px[1] = sum[p].y * inv_spp;
+            px[2] = sum[p].z * inv_spp;
+            px[3] = covered[p] * inv_spp;
+          }
 
-              // AOVs: the pixel-centre ray at time 0.
+          // AOVs: the pixel-centre rays at time 0, kPacket pixels to a packet.
+          for (int p0 = 0; p0 < tile_pixels; p0 += kPacket) {
+            const int m = std::min(kPacket, tile_pixels - p0);
+            for (int i = 0; i < m; ++i) {
+              const int x = x0 + (p0 + i) % tw, y = y0 + (p0 + i) / tw;
+              const Vec2f centre(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
+              Vec2f xy;
+              valid[i] = normalised(fb, in, centre.x, centre.y, xy);
+              if (valid[i]) dir[i] = glm::normalize(cf.world_from_camera * Vec3f(xy.x, xy.y, 1.0f));
+              org[i] = cf.center;
+              time[i] = 0.0f;
+            }
+            intersect_packet(s, m, valid, org, dir, time, hits);
+            for (int i = 0; i < m; ++i) {
+              const int x = x0 + (p0 + i) % tw, y = y0 + (p0 + i) / tw;
               const Vec2f centre(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
               float* z = &fb.depth.pixels[fb.depth.index(x, y)];
-              float* n = &fb.normal.pixels[fb.normal.index(x, y)];
+              float* nrm = &fb.normal.pixels[fb.normal.index(x, y)];
               float* part = &fb.part.pixels[fb.part.index(x, y)];
               float* inst = &fb.instance.pixels[fb.instance.index(x, y)];
               float* flow = &fb.flow.pixels[fb.flow.index(x, y)];
               z[0] = kInf;
-              n[0] = n[1] = n[2] = 0.0f;
+              nrm[0] = nrm[1] = nrm[2] = 0.0f;
               part[0] = inst[0] = 0.0f;
               flow[0] = flow[1] = 0.0f;
-              Vec2f xy;
-              if (!normalised(fb, in, centre.x, centre.y, xy)) continue;
-              const Vec3f dir = glm::normalize(cf.world_from_camera * Vec3f(xy.x, xy.y, 1.0f));
+              if (!valid[i]) continue;
               ++ts.aov_rays;
-              const Hit h = scene->intersect(cf.center, dir, 0.0f, kInf, 0.0f);
+              const Hit& h = hits[i];
               if (!h.hit) {
-                const Vec3 far = next.pose.center_world() + Vec3(dir) * 1e6;
+                const Vec3 far = next.pose.center_world() + Vec3(dir[i]) * 1e6;
                 const camera::Projected pn = next.project(far);
                 if (pn.in_front) {
                   flow[0] = static_cast<float>(pn.pixel.x) - centre.x;
@@ -568,22 +634,23 @@ void RenderJob::run() const {
                 }
                 continue;
               }
-              const Surface sp = shade_point(s, h, cf.center, dir, 0.0f);
-              z[0] = h.distance * glm::dot(dir, cam_z);
+              const Surface sp = shade_point(s, h, cf.center, dir[i], 0.0f);
+              z[0] = h.distance * glm::dot(dir[i], cam_z);
               const Vec3f nc = camera_from_world * sp.ns;
-              n[0] = nc.x;
-              n[1] = nc.y;
-              n[2] = nc.z;
+              nrm[0] = nc.x;
+              nrm[1] = nc.y;
+              nrm[2] = nc.z;
               part[0] = static_cast<float>(h.part);
               inst[0] = static_cast<float>(h.instance_id);
-              const MeshData& m = *sp.mesh;
-              const std::uint32_t* tri = &m.indices[3 * h.triangle];
+              const MeshData& mesh = *sp.mesh;
+              const std::uint32_t* tri = &mesh.indices[3 * h.triangle];
               const float b0 = 1.0f - h.u - h.v;
-              const Vec3f p0 = m.positions[0][tri[0]] * b0 + m.positions[0][tri[1]] * h.u +
-                               m.positions[0][tri[2]] * h.v;
-              const Vec3f p1 = m.next[tri[0]] * b0 + m.next[tri[1]] * h.u + m.next[tri[2]] * h.v;
-              const camera::Projected a = camera->project(Vec3(p0));
-              const camera::Projected b = next.project(Vec3(p1));
+              const Vec3f p0w = mesh.positions[0][tri[0]] * b0 + mesh.positions[0][tri[1]] * h.u +
+                                mesh.positions[0][tri[2]] * h.v;
+              const Vec3f p1w =
+                  mesh.next[tri[0]] * b0 + mesh.next[tri[1]] * h.u + mesh.next[tri[2]] * h.v;
+              const camera::Projected a = camera->project(Vec3(p0w));
+              const camera::Projected b = next.project(Vec3(p1w));
               if (a.in_front && b.in_front) {
                 flow[0] = static_cast<float>(b.pixel.x - a.pixel.x);
                 flow[1] = static_cast<float>(b.pixel.y - a.pixel.y);
@@ -619,6 +686,17 @@ BaselineRays make_baseline_rays(const Scene& scene, const camera::Camera& camera
   const auto stride = static_cast<std::uint64_t>(
       std::max(1.0, std::ceil(total / static_cast<double>(std::max<std::size_t>(1, max_rays)))));
   BaselineRays r;
+  // Camera rays are grouped kPacket at a time in (pixel, sample) order, as the renderer casts
+  // them, and each group is followed by its secondary rays.
+  BaselineRays secondary;
+  int group = 0;
+  auto flush = [&] {
+    r.origin.insert(r.origin.end(), secondary.origin.begin(), secondary.origin.end());
+    r.direction.insert(r.direction.end(), secondary.direction.begin(), secondary.direction.end());
+    r.occlusion.insert(r.occlusion.end(), secondary.occlusion.begin(), secondary.occlusion.end());
+    secondary = BaselineRays{};
+    group = 0;
+  };
   double due_cam = 0.0, due_shadow = 0.0, due_bounce = 0.0;
   std::uint64_t pixel = 0;
   for (int y = 0; y < in.height_px; ++y)
@@ -636,7 +714,7 @@ BaselineRays make_baseline_rays(const Scene& scene, const camera::Camera& camera
         const Vec3f dir = glm::normalize(cf.world_from_camera * d_cam);
         r.origin.push_back(cf.center);
         r.direction.push_back(dir);
-        r.occlusion.push_back(0);
+        r.occlusion.push_back(2);
         const Hit h = scene.intersect(cf.center, dir, 0.0f, kInf, 0.0f);
         // Misses spawn their share from a point in the air, so the proportions hold exactly.
         const Vec3f p = cf.center + dir * (h.hit ? h.distance : 10.0f);
@@ -646,22 +724,24 @@ BaselineRays make_baseline_rays(const Scene& scene, const camera::Camera& camera
         due_shadow += shadow_per;
         due_bounce += bounce_per;
         for (; due_shadow >= 1.0; due_shadow -= 1.0) {
-          r.origin.push_back(o);
-          r.direction.push_back(sun);
-          r.occlusion.push_back(1);
+          secondary.origin.push_back(o);
+          secondary.direction.push_back(sun);
+          secondary.occlusion.push_back(1);
         }
         for (; due_bounce >= 1.0; due_bounce -= 1.0) {
           const Vec2f u = smp.next2();
           Vec3f t, b;
           basis(n, t, b);
           const float rr = std::sqrt(u.x), phi = 2.0f * kPiF * u.y;
-          r.origin.push_back(o);
-          r.direction.push_back(t * (rr * std::cos(phi)) + b * (rr * std::sin(phi)) +
-                                n * std::sqrt(std::max(0.0f, 1.0f - u.x)));
-          r.occlusion.push_back(0);
+          secondary.origin.push_back(o);
+          secondary.direction.push_back(t * (rr * std::cos(phi)) + b * (rr * std::sin(phi)) +
+                                        n * std::sqrt(std::max(0.0f, 1.0f - u.x)));
+          secondary.occlusion.push_back(0);
         }
+        if (++group == kPacket) flush();
       }
     }
+  flush();
   return r;
 }
 
@@ -670,15 +750,35 @@ std::uint64_t cast_baseline(const Scene& scene, const BaselineRays& rays) {
   const std::size_t n = rays.origin.size();
   const std::size_t chunks = (n + kChunk - 1) / kChunk;
   std::vector<std::uint64_t> hits(chunks, 0);
+  const Scene::Impl& s = scene.impl();
   tbb::parallel_for(
       tbb::blocked_range<std::size_t>(0, chunks, 1),
       [&](const tbb::blocked_range<std::size_t>& range) {
+        bool valid[kPacket];
+        float time[kPacket];
+        Hit packet[kPacket];
+        std::fill_n(valid, kPacket, true);
+        std::fill_n(time, kPacket, 0.0f);
         for (std::size_t c = range.begin(); c != range.end(); ++c) {
           std::uint64_t h = 0;
-          for (std::size_t i = c * kChunk; i < std::min(n, (c + 1) * kChunk); ++i)
+          const std::size_t end = std::min(n, (c + 1) * kChunk);
+          for (std::size_t i = c * kChunk; i < end;) {
+            if (rays.occlusion[i] == 2) {
+              // A run of camera rays: one packet, as the renderer casts them.
+              std::size_t j = i;
+              while (j < end && j - i < static_cast<std::size_t>(kPacket) && rays.occlusion[j] == 2)
+                ++j;
+              const int m = static_cast<int>(j - i);
+              intersect_packet(s, m, valid, &rays.origin[i], &rays.direction[i], time, packet);
+              for (int k = 0; k < m; ++k) h += packet[k].hit;
+              i = j;
+              continue;
+            }
             h += rays.occlusion[i]
                      ? scene.occluded(rays.origin[i], rays.direction[i], 0.0f, kInf, 0.0f)
                      : scene.intersect(rays.origin[i], rays.direction[i], 0.0f, kInf, 0.0f).hit;
+            ++i;
+          }
           hits[c] = h;
         }
       },

@@ -63,16 +63,20 @@ inline constexpr Sobol1Table kSobol1Table{};
 
 class Sampler {
  public:
-  Sampler(std::uint64_t pixel_seed, std::uint32_t index) : seed_(pixel_seed), index_(index) {}
+  Sampler(std::uint64_t pixel_seed, std::uint32_t index)
+      : seed_(pixel_seed), reversed_index_(reverse_bits(index)) {}
   // The next dimension pair.
   Vec2f next2() {
     const std::uint64_t h = mix64(seed_ + 0x9e3779b97f4a7c15ull * ++dim_);
     const std::uint64_t h2 = h * 0xbf58476d1ce4e5b9ull;
     // The scrambled index of a 2^k prefix is a constant plus a permutation of its low k bits;
     // the constant's contribution is itself a digital shift (Sobol' is linear), so 16 bits do.
-    const std::uint32_t i =
-        nested_uniform_scramble(index_, static_cast<std::uint32_t>(h)) & 0xFFFFu;
-    const std::uint32_t x = reverse_bits(i) ^ static_cast<std::uint32_t>(h >> 32);
+    // With s = laine_karras(reverse_bits(index)), the scrambled index is reverse_bits(s) & 0xFFFF
+    // and its van der Corput value reverse_bits(that) = s & 0xFFFF0000: the same bits as
+    // nested_uniform_scramble() followed by sobol0(), without two of the three reversals.
+    const std::uint32_t s = laine_karras(reversed_index_, static_cast<std::uint32_t>(h));
+    const std::uint32_t i = reverse_bits(s) & 0xFFFFu;
+    const std::uint32_t x = (s & 0xFFFF0000u) ^ static_cast<std::uint32_t>(h >> 32);
     const std::uint32_t y = (kSobol1Table.lo[i & 0xFFu] ^ kSobol1Table.hi[i >> 8]) ^
                             static_cast<std::uint32_t>(h2 >> 32);
     return {to_unit(x), to_unit(y)};
@@ -81,7 +85,7 @@ class Sampler {
 
  private:
   std::uint64_t seed_;
-  std::uint32_t index_;
+  std::uint32_t reversed_index_;  // reverse_bits(sample index), fixed per sample
   std::uint64_t dim_ = 0;
 };
 

@@ -364,6 +364,53 @@ bool Scene::occluded(Vec3f origin, Vec3f direction, float t_min, float t_max, fl
   return r.tfar < 0.0f;  // Embree sets tfar to -inf on a hit
 }
 
+void intersect_packet(const Scene::Impl& s, int n, const bool* valid, const Vec3f* origin,
+                      const Vec3f* direction, const float* time, Hit* hits) {
+  FARM_CHECK(n >= 0 && n <= kPacket, fmt::format("packet of {} rays", n));
+  static_assert(kPacket == 16);
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  alignas(64) RTCRayHit16 rh;
+  alignas(64) int lanes[16];
+  for (int i = 0; i < 16; ++i) {
+    const bool on = i < n && valid[i];
+    lanes[i] = on ? -1 : 0;
+    const Vec3f o = on ? origin[i] : Vec3f(0.0f);
+    const Vec3f d = on ? direction[i] : Vec3f(0.0f, 0.0f, 1.0f);
+    rh.ray.org_x[i] = o.x;
+    rh.ray.org_y[i] = o.y;
+    rh.ray.org_z[i] = o.z;
+    rh.ray.dir_x[i] = d.x;
+    rh.ray.dir_y[i] = d.y;
+    rh.ray.dir_z[i] = d.z;
+    rh.ray.tnear[i] = 0.0f;
+    rh.ray.tfar[i] = std::numeric_limits<float>::infinity();
+    rh.ray.time[i] = on ? time[i] : 0.0f;
+    rh.ray.mask[i] = 0xFFFFFFFFu;
+    rh.ray.id[i] = static_cast<unsigned>(i);
+    rh.ray.flags[i] = 0;
+    rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+  }
+  rtcIntersect16(lanes, scn(s.scene), &ctx, &rh);
+  for (int i = 0; i < n; ++i) {
+    Hit& h = hits[i];
+    h = Hit{};
+    if (!valid[i] || rh.hit.geomID[i] == RTC_INVALID_GEOMETRY_ID) continue;
+    const MeshData& m = s.meshes[rh.hit.geomID[i]];
+    h.hit = true;
+    h.distance = rh.ray.tfar[i];
+    h.mesh = static_cast<int>(rh.hit.geomID[i]);
+    h.triangle = rh.hit.primID[i];
+    h.u = rh.hit.u[i];
+    h.v = rh.hit.v[i];
+    h.ng = Vec3f(rh.hit.Ng_x[i], rh.hit.Ng_y[i], rh.hit.Ng_z[i]);
+    h.instance_id = m.instance_id;
+    h.part = m.triangle_part[rh.hit.primID[i]];
+  }
+}
+
 int Scene::mesh_count() const { return static_cast<int>(impl_->meshes.size()); }
 SceneStats Scene::stats() const { return impl_->stats; }
 void Scene::bounds(Vec3f& lo, Vec3f& hi) const {

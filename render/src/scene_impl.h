@@ -58,4 +58,11 @@ struct Scene::Impl {
   ~Impl();
 };
 
+/// Closest hits of up to kPacket rays cast together as one Embree packet (rtcIntersect16), as
+/// coherent rays (camera rays of neighbouring samples); hits[i] is what Scene::intersect()
+/// returns for ray i. Rays with !valid[i] are not cast (hits[i].hit = false). n ≤ kPacket.
+inline constexpr int kPacket = 16;
+void intersect_packet(const Scene::Impl& s, int n, const bool* valid, const Vec3f* origin,
+                      const Vec3f* direction, const float* time, Hit* hits);
+
 }  // namespace farm::render

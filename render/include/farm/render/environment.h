@@ -12,6 +12,7 @@
 /// and right edges along −X; the top row is the zenith (+Y) and the bottom row the nadir. A
 /// `rotation_deg` turns the map about +Y (positive = counter-clockwise seen from above, i.e. a
 /// feature seen along +X moves toward −Z).
+#include <cstdint>
 #include <string_view>
 #include <vector>
 
@@ -63,7 +64,12 @@ class Environment {
   std::vector<float> row_cdf_;                       ///< height + 1
   std::vector<float> col_cdf_;                       ///< height × (width + 1)
   std::vector<float> texel_pdf_;  ///< width × height, density per unit (u, v) area of each cell
-  float func_integral_ = 0.0f;    ///< ∫∫ sampling function du dv; 0 for an all-black map
+  /// Guide tables of the CDFs (row_cells_ + 1, and height × (col_cells_ + 1) entries): the
+  /// search range of a uniform in each of `cells` equal bins, so sample() searches a few
+  /// entries instead of the whole row.
+  std::vector<std::uint32_t> row_guide_, col_guide_;
+  int row_cells_ = 1, col_cells_ = 1;
+  float func_integral_ = 0.0f;  ///< ∫∫ sampling function du dv; 0 for an all-black map
   Vec3f mean_{0.0f};
 };
 

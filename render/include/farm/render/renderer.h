@@ -103,7 +103,9 @@ struct RenderJob {
 /// the pixels when the frame has more), so the figure to compare is rays per second.
 struct BaselineRays {
   std::vector<Vec3f> origin, direction;
-  std::vector<std::uint8_t> occlusion;  ///< 1: any-hit shadow query, 0: closest hit
+  /// 1: any-hit shadow query, 0: closest hit, 2: a camera ray (closest hit), cast with the
+  /// camera rays next to it as one coherent packet of up to 16, as the renderer casts its own.
+  std::vector<std::uint8_t> occlusion;
 };
 BaselineRays make_baseline_rays(const Scene& scene, const camera::Camera& camera,
                                 const RenderStats& stats, std::uint64_t seed,

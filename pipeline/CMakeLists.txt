@@ -40,7 +40,7 @@ target_link_libraries(farm_pipeline PUBLIC farm::sim farm::camera farm::skin far
 set_source_files_properties(src/farm.cpp PROPERTIES COMPILE_DEFINITIONS
                             FARM_GIT_REVISION="${FARM_GIT_REVISION}")
 
-add_executable(actionfarm tools/actionfarm_main.cpp)
+add_executable(actionfarm tools/actionfarm_main.cpp tools/mocap_cli.cpp)
 target_link_libraries(actionfarm PRIVATE farm::pipeline farm::sim farm::camera CLI11::CLI11 fmt::fmt
                                          nlohmann_json::nlohmann_json farm_warnings)
 set_target_properties(actionfarm PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

@@ -2,6 +2,7 @@
 // Shared by `actionfarm render` and the farm: one clip's scene (body, ground, props, sky or
 // environment map, sun, background) rendered frame by frame into a sink, and the labels of a
 // frame as JSON.
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <span>
@@ -21,13 +22,17 @@
 
 namespace farm::pipeline {
 
+// One rendered frame as the sink sees it. The sink runs while the next frame renders (the scene
+// is already posed for that one), so everything that needs this frame's scene is computed before.
 struct FrameResult {
   int frame;
-  const render::Scene& scene;  // committed for this frame (for extra visibility queries)
   const render::FrameBuffers& buffers;
   const camera::Camera& camera;
   const skin::GroundTruth& truth;
   const std::vector<Visibility>& visibility;
+  // COCO visibility of the five face points (truth.coco[0..4]): 0 out of frame, 1 hidden,
+  // 2 the camera ray reaches within 3 cm of the point on the surface.
+  const std::array<int, 5>& face_visibility;
   double seconds;            // render time of the frame
   std::uint64_t pixel_seed;  // RenderSettings::seed of the frame
 };
@@ -41,7 +46,9 @@ struct PreparedInfo {
 
 // Builds the scene from `a` (lighting, background, ground, props, body colours, blur, lens) for
 // `clip` on `mesh` (posed through `map`), renders frames a.first_frame … with `cams` (one per clip
-// frame) and hands each to `sink`. Frame k's pixel seed is hash_mix(a.seed, a.clip_index,
+// frame) and hands each to `sink`, in frame order, on one thread at a time. Two stages in a TBB
+// pipeline: posing + skinning + rendering of frame k+1 overlap the sink (encoding, labels, files)
+// of frame k; two frame buffers. Frame k's pixel seed is hash_mix(a.seed, a.clip_index,
 // Stream::kPixels, k).
 Status render_prepared(const RenderArgs& a, const sim::Clip& clip, const skin::SkinnedMesh& mesh,
                        const skin::RetargetMap& map, std::span<const camera::Camera> cams,

@@ -251,8 +251,11 @@ Result<CorpusSpec> parse_corpus_spec(std::string_view text, std::string_view sou
     s.video = o.value("video", true);
     s.exr = o.value("exr", false);
     s.png = o.value("png", false);
-    if (!s.video && !s.exr && !s.png)
-      return fail(ctx("/outputs"), "video, exr and png are all false: nothing would be written");
+    s.lossless_video = o.value("lossless_video", false);
+    s.overlay_video = o.value("overlay_video", false);
+    if (!s.video && !s.exr && !s.png && !s.lossless_video)
+      return fail(ctx("/outputs"),
+                  "video, lossless_video, exr and png are all false: nothing would be written");
   }
   if (doc.contains("splits")) {
     const json& sp = doc["splits"];

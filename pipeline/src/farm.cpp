@@ -1,11 +1,14 @@
 #include <farm/pipeline/farm.h>
 
+#include <sys/statvfs.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -34,6 +37,7 @@
 
 #include "clip_render.h"
 #include "dataset.h"
+#include "flow_qa.h"
 
 #ifndef FARM_GIT_REVISION
 #define FARM_GIT_REVISION "unknown"
@@ -339,17 +343,33 @@ ClipOutcome Farm::render_clip(const ClipPlan& plan) {
     if (!v.ok()) return failed(v.error().what());
     video.emplace(std::move(v).value());
   }
+  std::optional<VideoWriter> lossless, overlay;
+  if (spec_.lossless_video) {
+    Result<VideoWriter> v = VideoWriter::open(tmp / "video.avi", spec_.width, spec_.height,
+                                              clip.fps, VideoCodec::kFfv1Avi);
+    if (!v.ok()) return failed(v.error().what());
+    lossless.emplace(std::move(v).value());
+  }
+  if (spec_.overlay_video) {
+    Result<VideoWriter> v =
+        VideoWriter::open(tmp / "overlay.mp4", spec_.width, spec_.height, clip.fps);
+    if (!v.ok()) return failed(v.error().what());
+    overlay.emplace(std::move(v).value());
+  }
   const render::Tonemap tm =
       spec_.tonemap == "filmic" ? render::Tonemap::kFilmic : render::Tonemap::kStandard;
   std::vector<std::uint8_t> rgb8;
   json frames = json::array();
   std::string qa;
+  FlowQa flow_qa;
   auto sink = [&](const FrameResult& f) -> Status {
     const render::FrameBuffers& fb = f.buffers;
-    if (video) {
+    if (video || lossless || overlay)
       render::to_srgb8(fb.rgba, tm, static_cast<float>(spec_.exposure_ev), rgb8);
+    if (video)
       if (Status s = video->write(rgb8); !s.ok()) return s;
-    }
+    if (lossless)
+      if (Status s = lossless->write(rgb8); !s.ok()) return s;
     const fs::path stem = tmp / "frames" / fmt::format("{:06d}", f.frame);
     const render::Metadata meta = {{"actionfarm:version", kVersion},
                                    {"actionfarm:clip", plan.id},
@@ -388,19 +408,10 @@ ClipOutcome Farm::render_clip(const ClipPlan& plan) {
                                 joint("r_elbow"),    joint("r_wrist")};
     h36[8] = 0.5 * (joint("l_shoulder") + joint("r_shoulder"));  // thorax
     h36[7] = 0.5 * (joint("sacroiliac") + h36[8]);               // spine
-    auto surface_visibility = [&](const Vec3& p) -> int {
-      const camera::Projected pr = f.camera.project(p);
-      if (!pr.in_frame) return 0;
-      const Vec3 c = f.camera.pose.center_world();
-      const double dist = glm::length(p - c);
-      const render::Hit hit =
-          f.scene.intersect(Vec3f(c), Vec3f((p - c) / dist), 0.0f, static_cast<float>(dist), 0.0f);
-      return (!hit.hit || dist - hit.distance < 0.03) ? 2 : 1;
-    };
     auto coco_vis = [&](int k) -> int {
       // Joints share the skeleton's visibility; face points are tested on the surface.
       const int sj = k < 5 ? -1 : skeleton_.find(kCoco17[k]);
-      if (sj < 0) return surface_visibility(gt.coco[static_cast<std::size_t>(k)]);
+      if (sj < 0) return f.face_visibility[static_cast<std::size_t>(k)];
       const Visibility v = f.visibility[static_cast<std::size_t>(sj)];
       return v == Visibility::kOutOfFrame ? 0 : v == Visibility::kVisible ? 2 : 1;
     };
@@ -439,6 +450,30 @@ ClipOutcome Farm::render_clip(const ClipPlan& plan) {
         qa = fmt::format("frame {}: {} is labelled visible but its pixel is not on the body",
                          f.frame, skeleton_.names[j]);
     }
+    {
+      const std::size_t nj = J.size();
+      std::vector<FlowQa::Vec2> uv(nj), flow(nj);
+      std::vector<bool> usable(nj, false);
+      for (std::size_t j = 0; j < nj; ++j) {
+        uv[j] = f.camera.project(J[j]).pixel;
+        const int px = static_cast<int>(std::floor(uv[j].x));
+        const int py = static_cast<int>(std::floor(uv[j].y));
+        if (f.visibility[j] != Visibility::kVisible || px < 0 || py < 0 || px >= w || py >= h ||
+            fb.rgba.at(px, py, 3) < 0.5f)
+          continue;
+        usable[j] = true;
+        flow[j] = FlowQa::Vec2(fb.flow.at(px, py, 0), fb.flow.at(px, py, 1));
+      }
+      flow_qa.add_frame(uv, usable, flow);
+    }
+    if (overlay) {
+      std::vector<std::array<double, 2>> uv;
+      std::vector<std::string> vis;
+      for (const json& p : fj["joints_2d"]) uv.push_back({p[0].get<double>(), p[1].get<double>()});
+      for (const json& v : fj["visibility"]) vis.push_back(v.get<std::string>());
+      if (Status s = draw_skeleton_rgb(rgb8, w, h, skeleton_.names, uv, vis); !s.ok()) return s;
+      if (Status s = overlay->write(rgb8); !s.ok()) return s;
+    }
     frames.push_back(std::move(fj));
     return Ok{};
   };
@@ -452,15 +487,18 @@ ClipOutcome Farm::render_clip(const ClipPlan& plan) {
     fs::remove_all(tmp, ec);
     return failed(s.error().what());
   }
+  if (std::optional<std::string> f = flow_qa.failure(); f && qa.empty()) qa = *f;
   if (!qa.empty()) {
     fs::remove_all(tmp, ec);
     return failed(fmt::format("{}: QA: {}", plan.id, qa));
   }
-  if (video)
-    if (Status s = video->close(); !s.ok()) {
-      fs::remove_all(tmp, ec);
-      return failed(s.error().what());
-    }
+
+  for (std::optional<VideoWriter>* v : {&video, &lossless, &overlay})
+    if (*v)
+      if (Status s = (*v)->close(); !s.ok()) {
+        fs::remove_all(tmp, ec);
+        return failed(s.error().what());
+      }
   // The clip's labels.
   json segments = json::array();
   for (const sim::SegmentRecord& s : clip.segments)
@@ -515,6 +553,10 @@ ClipOutcome Farm::render_clip(const ClipPlan& plan) {
                 {"background", info.background}}},
               {"props", draws->props},
               {"actionlets", segments},
+              {"qa",
+               {{"flow_moves", flow_qa.pairs()},
+                {"flow_median_error_px", flow_qa.median_error()},
+                {"flow_median_motion_px", flow_qa.median_motion()}}},
               {"frames", frames}};
   if (Status s = write_json(tmp / "labels.json", labels); !s.ok()) {
     fs::remove_all(tmp, ec);
@@ -543,6 +585,10 @@ ClipOutcome Farm::render_clip(const ClipPlan& plan) {
       {"frames", clip.frames},
       {"labels", fmt::format("clips/{}/labels.json", plan.id)},
       {"video", spec_.video ? json(fmt::format("clips/{}/video.mp4", plan.id)) : json(nullptr)},
+      {"video_lossless",
+       spec_.lossless_video ? json(fmt::format("clips/{}/video.avi", plan.id)) : json(nullptr)},
+      {"overlay",
+       spec_.overlay_video ? json(fmt::format("clips/{}/overlay.mp4", plan.id)) : json(nullptr)},
       {"files", files}};
   return out;
 }
@@ -682,6 +728,32 @@ Status write_report(const fs::path& dir, const std::map<int, json>& entries) {
   fs::create_directories(dir / "report", ec);
   return plot_panels(panels, fmt::format("dataset coverage: {} clips", entries.size()),
                      dir / "report" / "coverage.png");
+}
+
+// Bytes a clip will take on disk, from its frame count and the outputs asked for: rates measured
+// on the default spec's renders (pipeline/README.md, "Disk space"), rounded up.
+std::uint64_t estimate_clip_bytes(const CorpusSpec& spec, const sim::Database& db,
+                                  const ClipPlan& plan) {
+  double seconds = 0;
+  for (const std::string& part : plan.parts) {
+    const sim::ActionDesc* a = db.find_action(part);
+    seconds += spec.duration_s ? *spec.duration_s : (a ? a->duration_s : 5.0);
+  }
+  double frames = std::ceil(seconds * spec.fps) + 1;
+  if (spec.max_frames > 0) frames = std::min(frames, static_cast<double>(spec.max_frames));
+  const double px = static_cast<double>(spec.width) * spec.height;
+  double per_frame = 12e3;  // labels.json
+  if (spec.video) per_frame += 0.1 * px;
+  if (spec.overlay_video) per_frame += 0.1 * px;
+  if (spec.lossless_video) per_frame += 1.6 * px;
+  if (spec.exr) per_frame += 28.0 * px;
+  if (spec.png) per_frame += 2.5 * px;
+  return static_cast<std::uint64_t>(frames * per_frame);
+}
+
+std::string human_bytes(std::uint64_t b) {
+  const double v = static_cast<double>(b);
+  return v >= 1e9 ? fmt::format("{:.2f} GB", v / 1e9) : fmt::format("{:.1f} MB", v / 1e6);
 }
 
 }  // namespace
@@ -838,6 +910,19 @@ Result<FarmSummary> run_farm(const FarmArgs& args) {
     entries.erase(c.index);
     todo.push_back(&c);
   }
+  // Disk: refuse to start what cannot fit (finished clips stay; the estimate is documented).
+  std::uint64_t need = 0;
+  for (const ClipPlan* c : todo) need += estimate_clip_bytes(*spec, *db, *c);
+  struct statvfs fs_info {};
+  if (args.check_space && !todo.empty() && ::statvfs(dir.c_str(), &fs_info) == 0) {
+    const std::uint64_t avail =
+        static_cast<std::uint64_t>(fs_info.f_bavail) * static_cast<std::uint64_t>(fs_info.f_frsize);
+    if (need > avail)
+      return fail("--out",
+                  fmt::format("the {} clip(s) left need about {}, and '{}' has {} free; "
+                              "free space, use --shard, or --no-space-check",
+                              todo.size(), human_bytes(need), dir.string(), human_bytes(avail)));
+  }
   const bool tty = ::isatty(STDOUT_FILENO) != 0 && !args.log_json;
   auto log = [&](const std::string& text, const json& j) {
     if (args.quiet) return;
@@ -852,20 +937,37 @@ Result<FarmSummary> run_farm(const FarmArgs& args) {
   Farm farm(*spec, dir, *db);
   const auto t0 = std::chrono::steady_clock::now();
   int done = 0;
+  bool disk_full = false;
   for (const ClipPlan* c : todo) {
     ClipOutcome o = farm.render_clip(*c);
     ++done;
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (!o.failure.empty()) {
+    std::string failure = o.failure;
+    if (failure.empty()) {
+      entries[c->index] = o.entry;
+      if (Status s = write_manifest(manifest, entries); !s.ok()) {
+        entries.erase(c->index);  // in place but not listed: rendered again on resume
+        failure = s.error().what();
+      }
+    }
+    if (!failure.empty()) {
       ++sum.failed;
       std::fprintf(stderr, "%sactionfarm: clip %d failed: %s (replay: actionfarm farm --only %d)\n",
-                   tty ? "\n" : "", c->index, o.failure.c_str(), c->index);
+                   tty ? "\n" : "", c->index, failure.c_str(), c->index);
+      // A full disk fails every clip after it: stop, keeping what is finished.
+      if (failure.find(std::strerror(ENOSPC)) != std::string::npos) {
+        std::fprintf(stderr,
+                     "actionfarm: the disk under '%s' is full: stopping after %d clip(s); "
+                     "free space and run the same command again to resume\n",
+                     dir.c_str(), sum.rendered);
+        sum.failed += static_cast<int>(todo.size()) - done;
+        disk_full = true;
+        break;
+      }
     } else {
       ++sum.rendered;
       sum.frames += o.frames;
-      entries[c->index] = o.entry;
-      if (Status s = write_manifest(manifest, entries); !s.ok()) return s.error();
     }
     const double fps = static_cast<double>(sum.frames) / std::max(1e-9, elapsed);
     const double eta =
@@ -876,16 +978,17 @@ Result<FarmSummary> run_farm(const FarmArgs& args) {
         {{"event", "clip"},
          {"id", c->id},
          {"index", c->index},
-         {"ok", o.failure.empty()},
+         {"ok", failure.empty()},
          {"done", sum.skipped + done},
          {"total", sum.planned},
          {"frames_per_s", fps},
          {"eta_s", eta}});
   }
   if (tty && !args.quiet) std::printf("\n");
-  if (Status s = write_manifest(manifest, entries); !s.ok()) return s.error();
+  // (After a full disk the last good manifest is on disk already.)
+  if (Status s = write_manifest(manifest, entries); !s.ok() && !disk_full) return s.error();
   // A whole (unsharded) run writes the COCO files; shards leave them to `merge`.
-  if (args.shard_count == 1 && !args.only_clip && !entries.empty()) {
+  if (args.shard_count == 1 && !args.only_clip && !entries.empty() && !disk_full) {
     if (Status s = write_coco(dir, entries); !s.ok()) return s.error();
     if (Status s = write_report(dir, entries); !s.ok()) return s.error();
     if (Status s = write_contact_sheets(dir, dir / "preview"); !s.ok()) return s.error();
@@ -996,15 +1099,54 @@ Result<std::vector<std::string>> verify_dataset(const std::string& dir_s) {
     if (static_cast<int>(L["frames"].size()) != nframes || e["frames"] != nframes)
       problems.push_back(
           fmt::format("{}: {} label frames, {} declared", id, L["frames"].size(), nframes));
-    if (!e["video"].is_null()) {
-      Result<VideoInfo> v = read_video_info(dir / e["video"].get<std::string>());
+    for (const char* key : {"video", "video_lossless", "overlay"}) {
+      if (!e.contains(key) || e[key].is_null()) continue;
+      Result<VideoInfo> v = read_video_info(dir / e[key].get<std::string>());
       if (!v.ok())
         problems.push_back(v.error().what());
       else if (v->frames != nframes)
         problems.push_back(
-            fmt::format("{}: video has {} frames, labels {}", id, v->frames, nframes));
+            fmt::format("{}: {} has {} frames, labels {}", id, key, v->frames, nframes));
     }
     const std::vector<std::string> names = L["joints"];
+    // Flow QA again when the clip kept its EXR frames (the flow AOV): as the farm runs it.
+    if (fs::exists(dir / "clips" / id / "frames" / "000000.exr")) {
+      FlowQa flow_qa;
+      for (const json& f : L["frames"]) {
+        const int k = f["frame"];
+        Result<render::ExrChannels> exr =
+            render::read_exr(dir / "clips" / id / "frames" / fmt::format("{:06d}.exr", k));
+        if (!exr.ok()) {
+          problems.push_back(exr.error().what());
+          break;
+        }
+        const auto at = [&](const char* ch) {
+          return static_cast<int>(std::find(exr->names.begin(), exr->names.end(), ch) -
+                                  exr->names.begin());
+        };
+        const int ca = at("A"), cx = at("flow.X"), cy = at("flow.Y");
+        const render::Image& im = exr->image;
+        if (cx >= im.channels || cy >= im.channels || ca >= im.channels) {
+          problems.push_back(fmt::format("{} frame {}: EXR without A / flow.X / flow.Y", id, k));
+          break;
+        }
+        std::vector<FlowQa::Vec2> uv, flow(names.size());
+        std::vector<bool> usable(names.size(), false);
+        for (std::size_t j = 0; j < names.size(); ++j) {
+          uv.emplace_back(f["joints_2d"][j][0].get<double>(), f["joints_2d"][j][1].get<double>());
+          const int px = static_cast<int>(std::floor(uv[j].x));
+          const int py = static_cast<int>(std::floor(uv[j].y));
+          if (f["visibility"][j] != "visible" || px < 0 || py < 0 || px >= im.width ||
+              py >= im.height || im.at(px, py, ca) < 0.5f)
+            continue;
+          usable[j] = true;
+          flow[j] = FlowQa::Vec2(im.at(px, py, cx), im.at(px, py, cy));
+        }
+        flow_qa.add_frame(uv, usable, flow);
+      }
+      if (std::optional<std::string> bad = flow_qa.failure(); bad)
+        problems.push_back(fmt::format("{}: {}", id, *bad));
+    }
     auto find = [&](const char* n) {
       return static_cast<std::size_t>(std::find(names.begin(), names.end(), n) - names.begin());
     };

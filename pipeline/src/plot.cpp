@@ -39,6 +39,7 @@ constexpr const char* kXLabelOpt = "size -0.8; value 0.05";
 constexpr const char* kYLabelOpt = "size -0.8; value 0.25";
 constexpr std::array<const char*, 2> kLabelBands{"{xE6EEFA}", "{xFAF0DC}"};
 constexpr const char* kRepairBand = "{xF4CCCC}";
+constexpr const char* kSilenceBand = "{xE4EEDC}";
 
 // Sheet: strip margins (px; caption above the box, tick labels and axis label below and left),
 // text size, and the band under the ground line for two lines of figure labels.
@@ -274,6 +275,8 @@ struct CurvePanel {
   int dof = 0;
   const char* colour = "b";
   bool velocity = false;
+  const sim::Clip* compare = nullptr;
+  std::string compare_label;
 };
 
 void draw_curve_panel(mglGraph& gr, const sim::Clip& clip, const CurvePanel& p, const mglData& t,
@@ -290,6 +293,17 @@ void draw_curve_panel(mglGraph& gr, const sim::Clip& clip, const CurvePanel& p, 
     y.a[k] = v;
     lo = std::min(lo, v);
     hi = std::max(hi, v);
+  }
+  mglData yc(clip.frames), zc(clip.frames);
+  zc.Fill(0.6, 0.6);
+  if (p.compare != nullptr) {
+    const std::vector<double>& c = p.velocity ? p.compare->rates_deg_s : p.compare->angles_deg;
+    for (int k = 0; k < clip.frames; ++k) {
+      const double v = c[static_cast<std::size_t>(k) * sim::kDofCount + d];
+      yc.a[k] = v;
+      lo = std::min(lo, v);
+      hi = std::max(hi, v);
+    }
   }
   if (p.velocity) {
     lo = std::min(lo, 0.0);
@@ -316,12 +330,15 @@ void draw_curve_panel(mglGraph& gr, const sim::Clip& clip, const CurvePanel& p, 
   }
   // Repaired spans (transitions, blends) of this DOF.
   std::vector<double> bounds;
-  bool repaired = false;
+  bool repaired = false, silent = false;
   for (const sim::SegmentRecord& s : clip.segments) {
     if (s.channel != dof_name) continue;
     if (s.kind == "transition" || s.kind == "blend") {
       band(gr, std::max(0.0, s.begin_s), std::min(t_end, s.end_s), yr, kRepairBand);
       repaired = true;
+    } else if (s.kind == "silence") {
+      band(gr, std::max(0.0, s.begin_s), std::min(t_end, s.end_s), yr, kSilenceBand);
+      silent = true;
     }
     bounds.push_back(s.begin_s);
     bounds.push_back(s.end_s);
@@ -345,12 +362,15 @@ void draw_curve_panel(mglGraph& gr, const sim::Clip& clip, const CurvePanel& p, 
   gr.Label('y', p.velocity ? "velocity (deg/s)" : "angle (deg)", 0, kYLabelOpt);
   const std::string pen = std::string(p.colour) + "2";
   gr.Plot(t, y, z, pen.c_str());
+  if (p.compare != nullptr) gr.Plot(t, yc, zc, "r1");
 
   gr.ClearLegend();
   gr.AddLegend(fmt::format("{} {}", mgl_text(dof_name), p.velocity ? "velocity" : "angle").c_str(),
                pen.c_str());
   gr.AddLegend("segment boundary", kBoundaryPen);
+  if (p.compare != nullptr) gr.AddLegend(mgl_text(p.compare_label).c_str(), "r1");
   if (repaired) gr.AddLegend("transition / blend", (std::string(kRepairBand) + "8").c_str());
+  if (silent) gr.AddLegend("silence", (std::string(kSilenceBand) + "8").c_str());
   legend_above(gr, box, 2.8 * text_px);
 }
 
@@ -436,6 +456,14 @@ Status plot_curves(const sim::Clip& clip, const std::filesystem::path& png,
     if (chosen[i] < 0 || chosen[i] >= sim::kDofCount)
       return fail(fmt::format("{}: options.dofs[{}]", png.string(), i),
                   fmt::format("DOF index {} is outside 0..{}", chosen[i], sim::kDofCount - 1));
+  if (options.compare != nullptr) {
+    if (Status s = check_clip(*options.compare, png); !s.ok()) return s;
+    if (options.compare->frames != clip.frames || options.compare->fps != clip.fps)
+      return fail(
+          png.string() + ": options.compare",
+          fmt::format("{} frames at {} fps, the plotted clip {} at {}", options.compare->frames,
+                      options.compare->fps, clip.frames, clip.fps));
+  }
   const int n = static_cast<int>(chosen.size());
   const int cols = n >= 3 ? 2 : 1;
   const int block_rows = (n + cols - 1) / cols;
@@ -466,8 +494,10 @@ Status plot_curves(const sim::Clip& clip, const std::filesystem::path& png,
   gr.Clf('w');
   gr.SetTickRotate(false);
   header(gr, {0.0, 0.0, static_cast<double>(w), header_px}, w, h, 1.3 * text_px,
-         fmt::format("{}: {} frames at {} fps ({:.2f} s), seed {}{}", clip.name, clip.frames,
-                     clip.fps, t_end, clip.seed, clip.mutated ? ", mutated" : ""));
+         !options.title.empty()
+             ? options.title
+             : fmt::format("{}: {} frames at {} fps ({:.2f} s), seed {}{}", clip.name, clip.frames,
+                           clip.fps, t_end, clip.seed, clip.mutated ? ", mutated" : ""));
   for (int i = 0; i < n; ++i) {
     const double x0 = (i % cols) * col_w;
     const double y0 = header_px + (i / cols) * block_h;
@@ -475,9 +505,11 @@ Status plot_curves(const sim::Clip& clip, const std::filesystem::path& png,
       const double top = y0 + legend_px + v * (panel_h + gap_px + legend_px);
       const PixelBox box{x0 + left_px, top, x0 + col_w - right_px, top + panel_h};
       place_box(gr, box, w, h, text_px);
-      draw_curve_panel(gr, clip,
-                       CurvePanel{chosen[i], kCurveColours[i % kCurveColours.size()], v == 1}, t,
-                       t_end, box, text_px);
+      draw_curve_panel(
+          gr, clip,
+          CurvePanel{chosen[i], options.compare ? "b" : kCurveColours[i % kCurveColours.size()],
+                     v == 1, options.compare, options.compare_label},
+          t, t_end, box, text_px);
     }
   }
   return write_png(gr, png, describe(clip) + " plot=curves");

@@ -409,4 +409,37 @@ Status write_contact_sheets(const std::filesystem::path& dataset_dir,
   return Ok{};
 }
 
+Status draw_skeleton_rgb(std::vector<std::uint8_t>& rgb, int width, int height,
+                         std::span<const std::string> names,
+                         std::span<const std::array<double, 2>> uv_px,
+                         std::span<const std::string> visibility) {
+  if (rgb.size() != static_cast<std::size_t>(width) * height * 3)
+    return fail("draw_skeleton_rgb",
+                fmt::format("{} bytes for {}x{} RGB", rgb.size(), width, height));
+  if (uv_px.size() != names.size() || visibility.size() != names.size())
+    return fail("draw_skeleton_rgb", "names, joints_2d and visibility differ in length");
+  Pose pose;
+  for (int k = 0; k < kJoints; ++k) {
+    const auto it = std::find(names.begin(), names.end(), kJointNames[k]);
+    if (it == names.end()) return fail("joints", fmt::format("no joint \"{}\"", kJointNames[k]));
+    const std::size_t c = static_cast<std::size_t>(it - names.begin());
+    pose.uv_px[k] = {uv_px[c][0], uv_px[c][1]};
+    const std::string& v = visibility[c];
+    if (v == "visible")
+      pose.visibility[k] = Visibility::kVisible;
+    else if (v == "self_occluded" || v == "occluded_by_scene")
+      pose.visibility[k] = Visibility::kOccluded;
+    else if (v == "out_of_frame")
+      pose.visibility[k] = Visibility::kOutOfFrame;
+    else
+      return fail(fmt::format("visibility[{}]", c), fmt::format("unknown visibility '{}'", v));
+  }
+  cv::Mat image(height, width, CV_8UC3, rgb.data());
+  cv::Mat bgr_image;
+  cv::cvtColor(image, bgr_image, cv::COLOR_RGB2BGR);
+  draw_skeleton(bgr_image, pose, 1.0, 1.0);
+  cv::cvtColor(bgr_image, image, cv::COLOR_BGR2RGB);
+  return Ok{};
+}
+
 }  // namespace farm::pipeline

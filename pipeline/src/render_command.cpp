@@ -3,17 +3,20 @@
 #include "clip_render.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include <fmt/format.h>
 #include <tbb/global_control.h>
+#include <tbb/parallel_pipeline.h>
 #include <nlohmann/json.hpp>
 
 #include <farm/base/io.h>
@@ -267,27 +270,79 @@ Status render_prepared(const RenderArgs& a, const sim::Clip& clip, const skin::S
       glm::dot(to_pelvis, Vec3(c0.pose.camera_from_world_R[0][2], c0.pose.camera_from_world_R[1][2],
                                c0.pose.camera_from_world_R[2][2]));
   st.focus_distance_m = static_cast<float>(a.focus_m > 0 ? a.focus_m : subject_depth);
-  render::FrameBuffers fb;
-  fb.allocate(c0.intrinsics.width_px, c0.intrinsics.height_px);
-
-  for (int k = a.first_frame; k < last; k += a.frame_step) {
+  // Stage 1 (serial, the render itself parallel over tiles): pose, skin, commit, render, and the
+  // visibility queries that need this frame's scene. Stage 2 (serial, in order): the sink. Two
+  // tokens, so stage 1 of frame k+1 runs while stage 2 handles frame k, each in its own slot.
+  struct Slot {
+    render::FrameBuffers fb;
+    skin::GroundTruth gt;
+    std::vector<Visibility> vis;
+    std::array<int, 5> face{};
+    double seconds = 0;
+    std::uint64_t seed = 0;
+    int frame = 0;
+  };
+  std::array<Slot, 2> slots;
+  for (Slot& s : slots) s.fb.allocate(c0.intrinsics.width_px, c0.intrinsics.height_px);
+  int next = a.first_frame;
+  std::size_t issued = 0;
+  std::optional<Error> error;
+  auto render_stage = [&](tbb::flow_control& fc) -> Slot* {
+    if (next >= last || error) {
+      fc.stop();
+      return nullptr;
+    }
+    Slot& s = slots[issued++ % slots.size()];
+    const int k = next;
+    next += a.frame_step;
     body.set_frame(scene, clip, k, static_cast<float>(a.shutter));
-    if (Status s = scene.commit(); !s.ok()) return s;
+    if (Status st_c = scene.commit(); !st_c.ok()) {
+      error = st_c.error();
+      fc.stop();
+      return nullptr;
+    }
     const camera::Camera& cam = cams[static_cast<std::size_t>(k)];
-    const camera::Camera& next = cams[static_cast<std::size_t>(std::min(k + 1, clip.frames - 1))];
+    const camera::Camera& nxt = cams[static_cast<std::size_t>(std::min(k + 1, clip.frames - 1))];
     st.seed = hash_mix({a.seed, a.clip_index, static_cast<std::uint64_t>(Stream::kPixels),
                         static_cast<std::uint64_t>(k)});
-    render::RenderJob job{&scene, &cam, &next, &st, &fb};
-    if (Status s = job.validate(); !s.ok()) return s;
+    render::RenderJob job{&scene, &cam, &nxt, &st, &s.fb};
+    if (Status v = job.validate(); !v.ok()) {
+      error = v.error();
+      fc.stop();
+      return nullptr;
+    }
     const auto t0 = std::chrono::steady_clock::now();
     job.run();
-    const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const skin::GroundTruth& gt = body.ground_truth();
-    const std::vector<Visibility> vis =
-        joint_visibility(scene, cam, gt.joints_world, skeleton.parents, 1);
-    const FrameResult fr{k, scene, fb, cam, gt, vis, dt, st.seed};
-    if (Status s = sink(fr); !s.ok()) return s;
-  }
+    s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    s.frame = k;
+    s.seed = st.seed;
+    s.gt = body.ground_truth();
+    s.vis = joint_visibility(scene, cam, s.gt.joints_world, skeleton.parents, 1);
+    for (std::size_t i = 0; i < s.face.size(); ++i) {
+      const Vec3 p = s.gt.coco[i];
+      if (!cam.project(p).in_frame) {
+        s.face[i] = 0;
+        continue;
+      }
+      const Vec3 c = cam.pose.center_world();
+      const double dist = glm::length(p - c);
+      const render::Hit hit =
+          scene.intersect(Vec3f(c), Vec3f((p - c) / dist), 0.0f, static_cast<float>(dist), 0.0f);
+      s.face[i] = (!hit.hit || dist - hit.distance < 0.03) ? 2 : 1;
+    }
+    return &s;
+  };
+  auto sink_stage = [&](Slot* s) {
+    if (s == nullptr || error) return;
+    const camera::Camera& cam = cams[static_cast<std::size_t>(s->frame)];
+    const FrameResult fr{s->frame, s->fb, cam, s->gt, s->vis, s->face, s->seconds, s->seed};
+    if (Status r = sink(fr); !r.ok()) error = r.error();
+  };
+  tbb::parallel_pipeline(
+      slots.size(),
+      tbb::make_filter<void, Slot*>(tbb::filter_mode::serial_in_order, render_stage) &
+          tbb::make_filter<Slot*, void>(tbb::filter_mode::serial_in_order, sink_stage));
+  if (error) return *error;
   if (info != nullptr) {
     info->environment = env_source;
     info->background = bg->source;

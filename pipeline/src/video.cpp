@@ -203,9 +203,9 @@ void release_temp(const std::string& temp) {
   active_temps().erase(temp);
 }
 
-fs::path temp_path_for(const fs::path& path) {
+fs::path temp_path_for(const fs::path& path, const char* ext) {
   return path.parent_path() /
-         fmt::format(".{}.tmp-{}.mp4", path.filename().string(), static_cast<long>(::getpid()));
+         fmt::format(".{}.tmp-{}{}", path.filename().string(), static_cast<long>(::getpid()), ext);
 }
 
 // fsyncs a file or directory; 0 or the errno.
@@ -275,7 +275,7 @@ VideoWriter& VideoWriter::operator=(VideoWriter&&) noexcept = default;
 VideoWriter::~VideoWriter() = default;
 
 Result<VideoWriter> VideoWriter::open(const std::filesystem::path& path, int width, int height,
-                                      double fps) {
+                                      double fps, VideoCodec codec) {
   const std::string target = path.string();
   if (width < kMinSizePx || width > kMaxSizePx || height < kMinSizePx || height > kMaxSizePx) {
     return fail(target, fmt::format("video size {}x{} outside [{}, {}] px", width, height,
@@ -291,7 +291,8 @@ Result<VideoWriter> VideoWriter::open(const std::filesystem::path& path, int wid
   if (!fs::is_directory(dir, ec)) {
     return fail(target, fmt::format("directory '{}' does not exist", dir.string()));
   }
-  fs::path temp = fs::absolute(temp_path_for(path), ec);
+  const bool ffv1 = codec == VideoCodec::kFfv1Avi;
+  fs::path temp = fs::absolute(temp_path_for(path, ffv1 ? ".avi" : ".mp4"), ec);
   if (ec) return fail(target, "cannot resolve the path: " + ec.message());
 
   auto impl = std::make_unique<Impl>();
@@ -330,18 +331,19 @@ Result<VideoWriter> VideoWriter::open(const std::filesystem::path& path, int wid
                               pin_error);
     }
     try {
-      opened =
-          impl->writer.open(impl->temp, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('a', 'v', 'c', '1'),
-                            fps, cv::Size(impl->padded_width, impl->padded_height), params);
+      const int fourcc = ffv1 ? cv::VideoWriter::fourcc('F', 'F', 'V', '1')
+                              : cv::VideoWriter::fourcc('a', 'v', 'c', '1');
+      opened = impl->writer.open(impl->temp, cv::CAP_FFMPEG, fourcc, fps,
+                                 cv::Size(impl->padded_width, impl->padded_height), params);
     } catch (const std::exception& e) {
       why = e.what();
     }
   }
   if (!opened || !impl->writer.isOpened()) {
-    return fail(target, fmt::format("cannot open an H.264 ('avc1') MP4 encoder through OpenCV's "
-                                    "FFmpeg backend (OpenCV without FFmpeg, or FFmpeg without "
-                                    "libx264?){}",
-                                    why.empty() ? "" : ": " + why));
+    return fail(target, fmt::format("cannot open an {} encoder through OpenCV's FFmpeg backend "
+                                    "(OpenCV without FFmpeg, or FFmpeg without {}?){}",
+                                    ffv1 ? "FFV1 ('FFV1') AVI" : "H.264 ('avc1') MP4",
+                                    ffv1 ? "FFV1" : "libx264", why.empty() ? "" : ": " + why));
   }
   impl->bgr.resize(static_cast<std::size_t>(impl->padded_width) * impl->padded_height * 3 +
                    kFrameSlackBytes);

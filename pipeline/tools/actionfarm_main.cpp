@@ -35,6 +35,8 @@
 
 #include <glm/gtc/quaternion.hpp>
 
+#include "mocap_cli.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -66,6 +68,7 @@ struct MotionArgs {
   std::string plot_dofs;
   std::string insert;
   std::string out_dir = "actionfarm-out";
+  mocap_cli::MotionArgs mocap;  // --source, --captured, --from-bvh (mocap_cli.h)
 };
 
 std::vector<std::string> split(const std::string& s) {
@@ -188,7 +191,10 @@ int run_motion(const MotionArgs& a) {
     if (!r.ok()) return report(r.error());
     loaded = std::move(r).value();
   }
-  const sim::Database& db = loaded ? *loaded : sim::builtin_database();
+  const sim::Database& authored = loaded ? *loaded : sim::builtin_database();
+  Result<std::optional<sim::Database>> mixed = mocap_cli::motion_database(a.mocap, authored);
+  if (!mixed.ok()) return report(mixed.error());
+  const sim::Database& db = *mixed ? **mixed : authored;
 
   std::vector<int> plot_dofs;
   for (const std::string& n : split(a.plot_dofs)) {
@@ -196,6 +202,8 @@ int run_motion(const MotionArgs& a) {
     if (d < 0) return report(fail("--plot-dofs", fmt::format("unknown DOF '{}'", n)));
     plot_dofs.push_back(d);
   }
+  if (!a.mocap.from_bvh.empty())
+    return mocap_cli::run_from_bvh(a.mocap, {a.out, a.bvh, a.plot, plot_dofs});
 
   // Jobs: (name, actions to concatenate, outputs).
   struct Job {
@@ -667,6 +675,9 @@ int main(int argc, char** argv) {
                      "into --action (paper Table 2), e.g. wave:0.2:2.4@1.5");
   motion->add_option("--out-dir", m.out_dir, "Directory of the default run")
       ->default_val("actionfarm-out");
+  mocap_cli::add_motion_options(*motion, m.mocap);
+  mocap_cli::ImportArgs import_args;
+  CLI::App* import_bvh = mocap_cli::add_import_bvh(app, import_args);
 
   CamerasArgs ca;
   CLI::App* cameras = app.add_subcommand(
@@ -791,6 +802,9 @@ int main(int argc, char** argv) {
   farm->add_option("--only", only, "Render only this clip index (replay one clip)");
   farm->add_flag("--quiet", fa.quiet, "No progress output");
   farm->add_flag("--log-json", fa.log_json, "Progress as one JSON object per line");
+  bool no_space_check = false;
+  farm->add_flag("--no-space-check", no_space_check,
+                 "Start even when the clips left are estimated not to fit on the disk");
   std::vector<std::string> merge_in;
   std::string merge_out;
   CLI::App* merge = app.add_subcommand("merge", "Merge shard outputs into one dataset");
@@ -841,6 +855,7 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : kExitBadInput;
   }
   if (*actions) return run_actions(actions_db, list_units);
+  if (*import_bvh) return mocap_cli::run_import_bvh(import_args);
   if (*cameras) return run_cameras(ca);
   if (*humanoid) return run_make_humanoid(ha);
   if (*pose) return run_pose(pa);
@@ -854,6 +869,7 @@ int main(int argc, char** argv) {
       fa.shard_count = n;
     }
     fa.only_clip = only;
+    fa.check_space = !no_space_check;
     Result<pipeline::FarmSummary> r = pipeline::run_farm(fa);
     if (!r.ok()) return report(r.error());
     if (!fa.quiet)

@@ -4,8 +4,10 @@
 #include <benchmark/benchmark.h>
 
 #include <farm/base/rng.h>
+#include <farm/sim/bvh.h>
 #include <farm/sim/clip.h>
 #include <farm/sim/database.h>
+#include <farm/sim/mocap.h>
 #include <farm/sim/mutation.h>
 
 namespace {
@@ -81,6 +83,26 @@ void BM_ForwardKinematics(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations());
 }
 BENCHMARK(BM_ForwardKinematics);
+
+// Motion capture: captured frames per second through the general BVH reader, retargeting,
+// segmentation and the Eq. 1 fit (our 4.4 s walk exported as a 120 fps BVH, 529 frames; the CMU
+// walk of ../shared is not needed).
+void BM_ImportSegmentFit(benchmark::State& state) {
+  CompileOptions o;
+  o.fps = 120;
+  static const std::string text = bvh_text(compile(walk(), o).value());
+  const BvhMap& map = *builtin_bvh_map("actionfarm");
+  int frames = 0;
+  for (auto _ : state) {
+    farm::Result<BvhMotion> m = parse_bvh_motion(text, "walk.bvh");
+    farm::Result<Retargeted> r = retarget(*m, map, "walk");
+    farm::Result<CaptureFit> f = segment_and_fit(r->clip);
+    benchmark::DoNotOptimize(f->rms_deg);
+    frames += m->frames;
+  }
+  state.counters["frames/s"] = benchmark::Counter(frames, benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_ImportSegmentFit)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -4,7 +4,8 @@ add_executable(pipeline_tests
   render_bridge_test.cpp
   farm_test.cpp
   video_test.cpp
-  preview_test.cpp)
+  preview_test.cpp
+  flow_qa_test.cpp)
 target_link_libraries(pipeline_tests PRIVATE farm::pipeline farm::sim farm::render GTest::gtest_main
                                              nlohmann_json::nlohmann_json fmt::fmt opencv_core
                                              opencv_calib3d opencv_imgcodecs farm_warnings)

@@ -4,7 +4,7 @@
 set -u
 bin="$1"
 work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
+trap 'umount "$work/mnt" 2>/dev/null; rm -rf "$work"' EXIT
 pass=0
 failed=0
 ok() { pass=$((pass + 1)); }
@@ -143,6 +143,31 @@ else
   bad "farm failed"
 fi
 rm -rf "$work/farm_kill"
+
+# A full disk (a small tmpfs, root only): refused up front from the estimate; with the check off,
+# the run stops at ENOSPC keeping the finished clips, and resumes to the uninterrupted bytes.
+if [ "$(id -u)" = 0 ] && mkdir -p "$work/mnt" && mount -t tmpfs -o size=64k tmpfs "$work/mnt" 2>/dev/null; then
+  err=$("$bin" farm --spec "$work/tiny.json" --out "$work/mnt/ds" --quiet 2>&1)
+  rc=$?
+  [ "$rc" = 2 ] && ok || bad "farm on a 64 kB disk exited $rc"
+  case "$err" in *"--out: the 4 clip(s) left need about "*" MB, and '$work/mnt/ds' has "*" free"*) ok ;;
+  *) bad "no disk estimate error: $err" ;; esac
+  [ -z "$(find "$work/mnt/ds/clips" -mindepth 1 2>/dev/null)" ] && ok || bad "clips written on refusal"
+  mount -o remount,size=240k "$work/mnt"
+  err=$("$bin" farm --spec "$work/tiny.json" --out "$work/mnt/ds" --quiet --no-space-check 2>&1)
+  rc=$?
+  [ "$rc" = 1 ] && ok || bad "farm on a full disk exited $rc"
+  case "$err" in *"is full: stopping after "*" clip(s)"*) ok ;; *) bad "no disk-full message: $err" ;; esac
+  n=$(wc -l <"$work/mnt/ds/manifest.jsonl")
+  [ "$n" -ge 1 ] && [ "$n" -lt 4 ] && ok || bad "$n clips listed after the disk filled"
+  [ -z "$(find "$work/mnt/ds/clips" -maxdepth 1 -name '.*')" ] && ok || bad "temporary clip left on a full disk"
+  mount -o remount,size=4m "$work/mnt"
+  "$bin" farm --spec "$work/tiny.json" --out "$work/mnt/ds" --quiet && ok || bad "resume after freeing space failed"
+  diff -r "$work/farm_ref" "$work/mnt/ds" >/dev/null && ok || bad "dataset after a full disk + resume differs"
+  umount "$work/mnt"
+else
+  echo "SKIP: the full-disk checks need root and a tmpfs mount"
+fi
 
 # Bad input: exit 2, one line naming the field and value, nothing written.
 expect_error 2 "unknown action 'moonwalk'" motion --action moonwalk --out "$work/x.json"

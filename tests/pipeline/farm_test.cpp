@@ -4,6 +4,7 @@
 // two threads, verify's QA, and bad specs.
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -173,6 +174,104 @@ TEST(Farm, WritesEveryFileWithMatchingVideosAndLabels) {
       EXPECT_EQ(sha256_hex(bytes(r.out / it.key())), it.value().get<std::string>()) << it.key();
   }
   EXPECT_EQ(clips, 4);
+}
+
+// outputs.lossless_video / overlay_video: video.avi (FFV1) decodes to the frames the H.264 video
+// approximates; overlay.mp4 equals the video except around the drawn skeleton, which is there.
+TEST(Farm, LosslessAndOverlayVideos) {
+  const fs::path root = temp_dir("extra");
+  std::string text = kTinySpec;
+  const std::string key = R"("render":)";
+  text.replace(text.find(key), key.size(),
+               R"("outputs": {"lossless_video": true, "overlay_video": true}, "render":)");
+  std::ofstream(root / "spec.json") << text;
+  const FarmSummary s = farm(root / "spec.json", root / "out", 2);
+  ASSERT_EQ(s.rendered, 4);
+  const json e = json::parse(bytes(root / "out" / "manifest.jsonl")
+                                 .substr(0, bytes(root / "out" / "manifest.jsonl").find('\n')));
+  ASSERT_TRUE(e["video_lossless"].is_string());
+  ASSERT_TRUE(e["overlay"].is_string());
+  EXPECT_TRUE(e["files"].contains(e["video_lossless"].get<std::string>()));
+  EXPECT_TRUE(e["files"].contains(e["overlay"].get<std::string>()));
+  const fs::path dir = root / "out";
+  const json labels = load(dir / e["labels"].get<std::string>());
+  const int w = labels["width"], h = labels["height"];
+  auto mean_abs = [](const std::vector<std::uint8_t>& a, const std::vector<std::uint8_t>& b) {
+    double sum = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) sum += std::abs(int(a[i]) - int(b[i]));
+    return sum / static_cast<double>(a.size());
+  };
+  for (int f : {0, 7}) {
+    Result<std::vector<std::uint8_t>> lossless =
+        read_video_frame(dir / e["video_lossless"].get<std::string>(), f);
+    Result<std::vector<std::uint8_t>> lossy =
+        read_video_frame(dir / e["video"].get<std::string>(), f);
+    Result<std::vector<std::uint8_t>> over =
+        read_video_frame(dir / e["overlay"].get<std::string>(), f);
+    ASSERT_TRUE(lossless.ok() && lossy.ok() && over.ok());
+    ASSERT_EQ(lossless->size(), std::size_t(w) * h * 3);
+    EXPECT_LT(mean_abs(*lossless, *lossy), 8.0) << "frame " << f;
+    // The overlay is the video but for the skeleton: a small part of the frame differs strongly,
+    // and the pixels at the joints do.
+    const json& fr = labels["frames"][f];
+    double near_err = 0;
+    int near_n = 0, changed = 0;
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        double d = 1e9;
+        for (const json& p : fr["joints_2d"])
+          d = std::min(d, std::hypot(x + 0.5 - p[0].get<double>(), y + 0.5 - p[1].get<double>()));
+        const std::size_t i = (std::size_t(y) * w + x) * 3;
+        double err = 0;
+        for (int c = 0; c < 3; ++c) err += std::abs(int((*over)[i + c]) - int((*lossy)[i + c]));
+        changed += err > 90 ? 1 : 0;
+        if (d < 1.5) {
+          near_err += err;
+          ++near_n;
+        }
+      }
+    ASSERT_GT(near_n, 0);
+    EXPECT_GT(near_err / near_n, 60.0) << "frame " << f << ": no skeleton drawn at the joints";
+    EXPECT_GT(changed, w * h / 200) << "frame " << f;
+    EXPECT_LT(changed, w * h / 4) << "frame " << f << ": the overlay is not the video";
+  }
+  Result<std::vector<std::string>> problems = verify_dataset((root / "out").string());
+  ASSERT_TRUE(problems.ok());
+  EXPECT_TRUE(problems->empty()) << (problems->empty() ? "" : problems->front());
+}
+
+// The flow QA: the farm records it in labels.json; verify re-runs it on kept EXR frames and
+// catches frames whose flow belongs to other frames (here: the EXR files in reverse order).
+TEST(Farm, VerifyChecksTheFlowOfKeptExrFrames) {
+  const fs::path root = temp_dir("flow");
+  std::ofstream(root / "spec.json") << R"({
+    "format": "actionfarm.corpus", "version": 1, "name": "flow", "seed": 3,
+    "actions": ["walk"], "clips_per_action": 1, "fps": 15, "max_frames": 12,
+    "camera": {"sampler": {"margin_px": 4}}, "outputs": {"exr": true},
+    "render": {"width": 160, "height": 120, "spp": 1, "bounces": 0}})";
+  ASSERT_EQ(farm(root / "spec.json", root / "out", 2).rendered, 1);
+  const fs::path clip = root / "out" / "clips" / "walk_000000";
+  const json labels = load(clip / "labels.json");
+  ASSERT_GE(labels["qa"]["flow_moves"].get<int>(), 20) << "too little motion to judge the flow";
+  EXPECT_LT(labels["qa"]["flow_median_error_px"].get<double>(),
+            0.5 * labels["qa"]["flow_median_motion_px"].get<double>());
+  Result<std::vector<std::string>> clean = verify_dataset((root / "out").string());
+  ASSERT_TRUE(clean.ok());
+  EXPECT_TRUE(clean->empty()) << (clean->empty() ? "" : clean->front());
+  const int n = labels["frame_count"];
+  for (int k = 0; k < n; ++k)
+    fs::rename(clip / "frames" / fmt::format("{:06d}.exr", k),
+               clip / "frames" / fmt::format("r{:06d}.exr", n - 1 - k));
+  for (int k = 0; k < n; ++k)
+    fs::rename(clip / "frames" / fmt::format("r{:06d}.exr", k),
+               clip / "frames" / fmt::format("{:06d}.exr", k));
+  Result<std::vector<std::string>> bad = verify_dataset((root / "out").string());
+  ASSERT_TRUE(bad.ok());
+  bool flow_problem = false;
+  for (const std::string& p : *bad)
+    flow_problem =
+        flow_problem || p.find("the flow does not follow the joints") != std::string::npos;
+  EXPECT_TRUE(flow_problem) << bad->size() << " problems, none about the flow";
 }
 
 TEST(Farm, CocoKeypointsEqualTheLabels) {

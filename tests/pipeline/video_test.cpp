@@ -161,6 +161,34 @@ TEST_F(VideoTest, SameFramesGiveByteIdenticalFilesWithOneEncoderThread) {
   EXPECT_EQ(bytes_a.find("creation_time"), std::string::npos);
 }
 
+// FFV1 in AVI (the farm's optional lossless video.avi): every pixel decodes exactly as written,
+// and the same frames give the same bytes (written once here, once from another thread).
+TEST_F(VideoTest, LosslessFfv1DecodesExactlyAndIsByteIdentical) {
+  auto write = [&](const fs::path& p) -> Status {
+    Result<VideoWriter> w = VideoWriter::open(p, kWidth, kHeight, kFps, VideoCodec::kFfv1Avi);
+    if (!w.ok()) return w.error();
+    for (int f = 0; f < kFrames; ++f)
+      if (Status s = w->write(synthetic_frame(f)); !s.ok()) return s;
+    return w->close();
+  };
+  const fs::path a = dir_ / "a.avi", b = dir_ / "b.avi";
+  Status sa = write(a);
+  ASSERT_TRUE(sa.ok()) << sa.error().what();
+  Status sb = Status(Ok{});
+  std::thread t([&] { sb = write(b); });
+  t.join();
+  ASSERT_TRUE(sb.ok()) << sb.error().what();
+  EXPECT_TRUE(bytes_of(a) == bytes_of(b));
+  Result<VideoInfo> info = read_video_info(a);
+  ASSERT_TRUE(info.ok()) << info.error().what();
+  EXPECT_EQ(info->frames, kFrames);
+  for (int f : {0, 7, kFrames - 1}) {
+    Result<std::vector<std::uint8_t>> got = read_video_frame(a, f);
+    ASSERT_TRUE(got.ok()) << got.error().what();
+    EXPECT_TRUE(*got == synthetic_frame(f)) << "frame " << f << " is not lossless";
+  }
+}
+
 TEST_F(VideoTest, BytesDoNotDependOnTheCallingThreadOrItsAffinity) {
   fs::path ref = dir_ / "ref.mp4";
   const int cpus_before = cpus_in_affinity();

@@ -13,4 +13,17 @@ inline constexpr double kFiniteDiffFps = 3000.0;  ///< the paper's sampling rate
 inline constexpr double kFdAngleStepDeg = 0.5;
 inline constexpr double kFdRateStepDegS = 15.0;
 
+// Motion capture (mocap_test.cpp).
+/// Our BVH export read back by the general reader and retargeted: angles (deg) and root (m). The
+/// export writes 10 decimals; the retarget composes and decomposes rotations in double precision.
+inline constexpr double kMocapRoundTripDeg = 1e-6;
+inline constexpr double kMocapRoundTripM = 1e-8;
+/// Segmentation of a synthetic 120 fps clip: boundaries within one frame, T within 0.02 (issue 9).
+inline constexpr double kMocapBoundaryS = 1.0 / 120.0;
+inline constexpr double kMocapT = 0.02;
+/// Re-synthesis of that clip (deg): the profile family is the generating one.
+inline constexpr double kMocapSyntheticRmsDeg = 0.1;
+/// Re-synthesis of the CMU walk over the 10 leg DOFs (deg); justified in sim/README.md.
+inline constexpr double kMocapWalkLegsRmsDeg = 2.0;
+
 }  // namespace farm::sim::test

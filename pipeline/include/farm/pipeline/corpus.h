@@ -53,6 +53,8 @@ struct CorpusSpec {
   std::string tonemap = "filmic";
   double exposure_ev = 0.0;
   bool video = true, exr = false, png = false;
+  bool lossless_video = false;     ///< clips/<id>/video.avi, FFV1 (exact 8-bit RGB)
+  bool overlay_video = false;      ///< clips/<id>/overlay.mp4, the 2D skeleton drawn over the video
   std::string split_by = "ratio";  ///< ratio | camera_azimuth | body_height
   double ratio_train = 0.8, ratio_val = 0.1, ratio_test = 0.1;
   std::optional<std::pair<double, double>> holdout_range;

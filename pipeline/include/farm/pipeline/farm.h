@@ -20,6 +20,8 @@ struct FarmArgs {
   std::optional<int> only_clip;          ///< render just this clip index (replay)
   bool quiet = false;
   bool log_json = false;  ///< one JSON object per line instead of text
+  /// Refuse to start when the clips left are estimated to need more than the free space.
+  bool check_space = true;
 };
 
 /// What a farm run did.

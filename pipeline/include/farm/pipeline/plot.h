@@ -18,11 +18,17 @@ struct CurvePlotOptions {
   std::vector<int> dofs;  ///< DOF indices 0..21 to draw (empty: l/r hip and knee flexion)
   int width_px = 1200;    ///< image width, 200..8192
   int height_px = 800;    ///< image height, 150..8192
+  /// A second clip drawn over every panel (thin red), e.g. the re-synthesis of a captured motion;
+  /// same fps and frame count as the plotted clip. Its name in the legend: `compare_label`.
+  const sim::Clip* compare = nullptr;
+  std::string compare_label = "re-synthesised";
+  std::string title;  ///< replaces the header line when not empty
 };
 
 /// Angle (deg) and angular velocity (deg/s, from clip.rates_deg_s) against time (s) of the chosen
 /// DOFs (paper Fig. 3/5): two stacked panels per DOF, boundaries of the DOF's segments as dashed
-/// lines, transitions and blends shaded, action labels as bands. Written to a PNG of
+/// lines, transitions and blends shaded ("silence" segments — holds found in captured motion —
+/// shaded too), action labels as bands, and options.compare over it. Written to a PNG of
 /// options.width_px × options.height_px atomically (temporary file beside `png`, then rename).
 /// Fails (nothing written) on a malformed clip (sizes, non-finite values), a DOF index outside
 /// 0..21, a size outside 200×150 .. 8192×8192 or too small for the panels, a missing or read-only

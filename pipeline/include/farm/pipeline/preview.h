@@ -5,6 +5,9 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <span>
+#include <string>
+#include <vector>
 
 #include <farm/base/result.h>
 
@@ -58,5 +61,15 @@ inline constexpr std::array<std::uint8_t, 3> kTrunkRgb = {60, 220, 60};     ///<
 Status write_contact_sheets(const std::filesystem::path& dataset_dir,
                             const std::filesystem::path& out_dir, int max_clips = 6,
                             int frames_per_clip = 6);
+
+/// Draws one frame's 2D skeleton over an RGB image (width × height × 3 bytes, rows top first) in
+/// the contact sheets' style (palette, bones, filled dots for visible joints, rings for occluded
+/// ones, nothing for out_of_frame). `names`, `uv_px` and `visibility` are parallel, as in
+/// labels.json ("joints", a frame's "joints_2d" and "visibility"); the 15 joints are found by
+/// name. Fails, naming the joint, when one is missing or a visibility is unknown.
+Status draw_skeleton_rgb(std::vector<std::uint8_t>& rgb, int width, int height,
+                         std::span<const std::string> names,
+                         std::span<const std::array<double, 2>> uv_px,
+                         std::span<const std::string> visibility);
 
 }  // namespace farm::pipeline

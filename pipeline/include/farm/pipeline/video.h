@@ -40,6 +40,12 @@ namespace farm::pipeline {
 /// the same time are refused. Process-wide side effect: while any writer is inside open(),
 /// write(), close() or its destructor, glibc zero-fills every new heap block of the process
 /// (mallopt(M_PERTURB)), and turns that off afterwards (also when the process had set it).
+/// The two formats: H.264 in MP4 (the dataset's video.mp4) and lossless FFV1 in AVI (video.avi:
+/// every 8-bit RGB value decodes exactly as written). Not Matroska: FFmpeg's Matroska muxer writes
+/// a random SegmentUID and TrackUID (and CRCs over them) unless the caller sets the "bitexact"
+/// flag, which OpenCV 4.6 cannot, so an .mkv would differ on every run; AVI has no such field.
+enum class VideoCodec { kH264Mp4, kFfv1Avi };
+
 class VideoWriter {
  public:
   /// Opens `path` (an MP4 whatever its extension) for width × height frames (each in [2, 16384] px)
@@ -48,7 +54,7 @@ class VideoWriter {
   /// values out of range, a missing or unwritable directory, or when OpenCV's FFmpeg backend has no
   /// H.264 encoder; nothing is left on disk then.
   static Result<VideoWriter> open(const std::filesystem::path& path, int width, int height,
-                                  double fps);
+                                  double fps, VideoCodec codec = VideoCodec::kH264Mp4);
 
   VideoWriter(VideoWriter&&) noexcept;
   VideoWriter& operator=(VideoWriter&&) noexcept;

@@ -1,0 +1,283 @@
+// actionfarm import-bvh and motion --from-bvh / --source captured (mocap_cli.h).
+
+#include "mocap_cli.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <string_view>
+#include <system_error>
+#include <utility>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include <farm/base/io.h>
+#include <farm/pipeline/plot.h>
+#include <farm/sim/bvh.h>
+#include <farm/sim/clip.h>
+#include <farm/sim/mocap.h>
+
+namespace farm::mocap_cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr int kExitOk = 0;
+constexpr int kExitBadInput = 2;
+constexpr const char* kDefaultCaptured = "assets/actions/captured";
+
+int report(const Error& e) {
+  std::fprintf(stderr, "actionfarm: error: %s\n", e.what().c_str());
+  return kExitBadInput;
+}
+
+Status check_writable(const std::string& flag, const std::string& path) {
+  if (path.empty()) return Ok{};
+  fs::path parent = fs::path(path).parent_path();
+  if (parent.empty()) parent = ".";
+  std::error_code ec;
+  if (!fs::is_directory(parent, ec))
+    return fail(flag, fmt::format("directory '{}' of '{}' does not exist", parent.string(), path));
+  if (::access(parent.c_str(), W_OK) != 0)
+    return fail(flag, fmt::format("directory '{}' of '{}' is not writable", parent.string(), path));
+  return Ok{};
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reading, retargeting and fitting one BVH.
+
+struct Captured {
+  sim::BvhMotion motion;
+  sim::BvhMap map;
+  sim::Retargeted retargeted;
+  sim::CaptureFit fit;
+};
+
+Result<sim::BvhMap> resolve_map(const std::string& name) {
+  if (const sim::BvhMap* m = sim::builtin_bvh_map(name)) return *m;
+  std::error_code ec;
+  if (fs::is_regular_file(name, ec)) return sim::load_bvh_map(name);
+  std::string known;
+  for (std::string_view n : sim::builtin_bvh_map_names())
+    known += fmt::format("{}{}", known.empty() ? "" : ", ", n);
+  return fail("--map",
+              fmt::format("'{}' is neither a built-in map ({}) nor a map file", name, known));
+}
+
+Status check_capture_args(const CaptureArgs& a) {
+  if (!(a.scale_m >= 0) || !std::isfinite(a.scale_m))
+    return fail("--scale", fmt::format("scale = {} m per unit must be > 0", a.scale_m));
+  if (a.tpose != "auto" && a.tpose != "skip" && a.tpose != "keep")
+    return fail("--tpose", fmt::format("'{}' is not auto, skip or keep", a.tpose));
+  return Ok{};
+}
+
+Result<Captured> capture(const std::string& file, const CaptureArgs& a, const std::string& action) {
+  if (Status s = check_capture_args(a); !s.ok()) return s.error();
+  Result<sim::BvhMap> map = resolve_map(a.map);
+  if (!map.ok()) return map.error();
+  sim::BvhReadOptions ro;
+  ro.scale_m = a.scale_m;
+  ro.first_frame = a.tpose == "skip"   ? sim::FirstFrame::kSkip
+                   : a.tpose == "keep" ? sim::FirstFrame::kKeep
+                                       : sim::FirstFrame::kAuto;
+  std::error_code ec;
+  if (!fs::is_regular_file(file, ec)) return fail(file, "no such file (the BVH to import)");
+  Result<sim::BvhMotion> motion = sim::read_bvh_motion(file, ro);
+  if (!motion.ok()) return motion.error();
+  Result<sim::Retargeted> rt = sim::retarget(*motion, *map, action);
+  if (!rt.ok()) return rt.error();
+  sim::SegmentOptions so;
+  so.cutoff_hz = a.cutoff_hz;
+  so.dead_band_deg = a.dead_band_deg;
+  Result<sim::CaptureFit> fit = sim::segment_and_fit(rt->clip, so);
+  if (!fit.ok()) return fit.error();
+  return Captured{std::move(motion).value(), std::move(map).value(), std::move(rt).value(),
+                  std::move(fit).value()};
+}
+
+std::string summary(const std::string& file, const Captured& c) {
+  return fmt::format(
+      "{}: {} frames at {:g} fps{}, {} ({:.5g} m/unit), stature {:.2f} m, map '{}'; {} actionlets; "
+      "re-synthesis RMS {:.2f} deg ({:.2f} deg over the legs); {} samples clamped into range",
+      file, c.motion.frames, c.motion.fps,
+      c.motion.skipped_first_frame ? " (inserted T-pose skipped)" : "", c.motion.unit,
+      c.motion.scale_m, c.retargeted.report.height_m, c.map.name, c.fit.actionlet_count(),
+      c.fit.rms_deg, c.fit.legs_rms_deg, c.retargeted.report.clamped_total);
+}
+
+void add_capture_options(CLI::App& cmd, CaptureArgs& a) {
+  cmd.add_option("--map", a.map, "BVH name map: cmu, daz, actionfarm or a map JSON file")
+      ->default_val("cmu");
+  cmd.add_option("--scale", a.scale_m, "Metres per BVH unit (default: detected from the height)");
+  cmd.add_option("--tpose", a.tpose, "Inserted T-pose first frame: auto, skip or keep")
+      ->default_val("auto");
+  cmd.add_option("--cutoff", a.cutoff_hz, "Zero-phase low-pass cutoff for segmentation, Hz")
+      ->default_val(6.0);
+  cmd.add_option("--dead-band", a.dead_band_deg,
+                 "Smallest reversal that starts a new actionlet, degrees")
+      ->default_val(2.0);
+}
+
+bool valid_name(const std::string& s) {
+  if (s.empty()) return false;
+  for (char c : s)
+    if (!((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_')) return false;
+  return true;
+}
+
+Result<sim::Database> load_captured(const std::string& flag, const std::string& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec))
+    return fail(flag, fmt::format("'{}' does not exist; write a captured database with "
+                                  "`actionfarm import-bvh FILE.bvh --map cmu --action NAME --out "
+                                  "{}/NAME_cmu.json`",
+                                  path, kDefaultCaptured));
+  return sim::load_database(path);
+}
+
+}  // namespace
+
+CLI::App* add_import_bvh(CLI::App& app, ImportArgs& a) {
+  CLI::App* cmd = app.add_subcommand(
+      "import-bvh",
+      "Read a motion-capture BVH, retarget it onto the 22-DOF model, cut every DOF into "
+      "actionlets at its zero-velocity points, fit Eq. 1 and write them as action units");
+  cmd->add_option("file", a.file, "BVH file")->required();
+  cmd->add_option("--action", a.action, "Name of the captured action (e.g. walk)")->required();
+  cmd->add_option("--out", a.out, "Action database JSON to write")->required();
+  cmd->add_option("--prefix", a.prefix, "Unit name prefix (default: <action>_<map>)");
+  cmd->add_flag("--verbose", a.verbose, "Print every DOF's actionlets and fit errors");
+  add_capture_options(*cmd, a.capture);
+  return cmd;
+}
+
+int run_import_bvh(const ImportArgs& a) {
+  if (!valid_name(a.action))
+    return report(
+        fail("--action", fmt::format("'{}' must be lower-case letters, digits and '_'", a.action)));
+  if (!a.prefix.empty() && !valid_name(a.prefix))
+    return report(
+        fail("--prefix", fmt::format("'{}' must be lower-case letters, digits and '_'", a.prefix)));
+  if (Status s = check_writable("--out", a.out); !s.ok()) return report(s.error());
+  Result<Captured> c = capture(a.file, a.capture, a.action);
+  if (!c.ok()) return report(c.error());
+  const std::string prefix =
+      a.prefix.empty() ? fmt::format("{}_{}", a.action, c->map.name) : a.prefix;
+  const sim::Clip& clip = c->retargeted.clip;
+  const Vec3 travel = clip.root.back().position_m - clip.root.front().position_m;
+  const bool locomotion = std::hypot(travel.x, travel.z) > 0.25 * clip.height_m;
+  const std::string source = fs::path(a.file).filename().string();
+  const sim::Database db = sim::captured_database(
+      c->fit, a.action, prefix,
+      fmt::format("captured from {} (map '{}'), {} actionlets, re-synthesis RMS {:.2f} deg", source,
+                  c->map.name, c->fit.actionlet_count(), c->fit.rms_deg),
+      locomotion);
+  const std::string text = sim::database_json(
+      db, fmt::format("Action units captured by `actionfarm import-bvh {} --map {} --action {}`",
+                      source, a.capture.map, a.action));
+  // Never write what cannot be read back.
+  Result<sim::Database> check = sim::parse_database(text, a.out);
+  if (!check.ok()) return report(check.error());
+  const sim::ActionDesc* built = check->find_action(a.action);
+  if (Result<sim::Action> act = sim::build_action(*check, *built); !act.ok())
+    return report(act.error());
+  if (Status s = write_file_atomic(a.out, text); !s.ok()) return report(s.error());
+  if (a.verbose) {
+    for (int d = 0; d < sim::kDofCount; ++d) {
+      std::printf("%-22s rms %.2f deg\n", std::string(sim::dofs()[d].name).c_str(),
+                  c->fit.dof_rms_deg[static_cast<std::size_t>(d)]);
+      for (const sim::CapturedSegment& s : c->fit.dofs[static_cast<std::size_t>(d)])
+        if (s.actionlet)
+          std::printf(
+              "  [%.3f, %.3f] s  A %+.2f deg  T %.3f  velocity rms %.1f deg/s  angle rms "
+              "%.2f deg\n",
+              s.begin_s, s.end_s, s.amplitude_deg, s.T, s.fit_rms_deg_s, s.fit_rms_deg);
+    }
+  }
+  std::printf("%s -> %s\n", summary(a.file, *c).c_str(), a.out.c_str());
+  return kExitOk;
+}
+
+void add_motion_options(CLI::App& motion, MotionArgs& a) {
+  motion
+      .add_option("--source", a.source,
+                  "Where --action is looked up: authored (the vocabulary / --db) or captured "
+                  "(--captured)")
+      ->default_val("authored");
+  motion.add_option("--captured", a.captured,
+                    fmt::format("Captured action database file or directory (default {}); its "
+                                "actionlets also join mutation",
+                                kDefaultCaptured));
+  motion.add_option("--from-bvh", a.from_bvh,
+                    "Retarget and fit this BVH; --out/--bvh write the capture, --plot compares "
+                    "captured and re-synthesised angles");
+  add_capture_options(motion, a.capture);
+}
+
+Result<std::optional<sim::Database>> motion_database(const MotionArgs& a,
+                                                     const sim::Database& authored) {
+  if (a.source != "authored" && a.source != "captured")
+    return fail("--source", fmt::format("'{}' is not authored or captured", a.source));
+  if (a.source == "authored" && a.captured.empty()) return std::optional<sim::Database>{};
+  const std::string path = a.captured.empty() ? kDefaultCaptured : a.captured;
+  Result<sim::Database> captured = load_captured("--captured", path);
+  if (!captured.ok()) return captured.error();
+  sim::Database merged;
+  merged.units = captured->units;
+  for (const sim::UnitDesc& u : authored.units) {
+    if (merged.find_unit(u.name))
+      return fail("--captured",
+                  fmt::format("unit '{}' of '{}' is also an authored unit", u.name, path));
+    merged.units.push_back(u);
+  }
+  merged.actions = a.source == "captured" ? captured->actions : authored.actions;
+  if (merged.actions.empty()) return fail("--captured", fmt::format("'{}' holds no actions", path));
+  return std::optional<sim::Database>(std::move(merged));
+}
+
+int run_from_bvh(const MotionArgs& a, const FromBvhOutputs& o) {
+  if (o.json.empty() && o.bvh.empty() && o.plot.empty())
+    return report(fail("--from-bvh", "give at least one of --out, --bvh or --plot"));
+  for (const auto& [flag, path] :
+       {std::pair{"--out", o.json}, std::pair{"--bvh", o.bvh}, std::pair{"--plot", o.plot}})
+    if (Status s = check_writable(flag, path); !s.ok()) return report(s.error());
+  const std::string name = fs::path(a.from_bvh).stem().string();
+  Result<Captured> c = capture(a.from_bvh, a.capture, name);
+  if (!c.ok()) return report(c.error());
+  const sim::Clip clip = sim::with_segments(c->retargeted.clip, c->fit);
+  if (!o.json.empty())
+    if (Status s = sim::write_motion_json(clip, o.json); !s.ok()) return report(s.error());
+  if (!o.bvh.empty())
+    if (Status s = sim::write_bvh(clip, o.bvh); !s.ok()) return report(s.error());
+  if (!o.plot.empty()) {
+    std::vector<int> dofs = o.plot_dofs;
+    if (dofs.empty())
+      for (const char* n : {"l_hip.flexion", "l_knee.flexion", "r_hip.flexion", "r_knee.flexion"})
+        dofs.push_back(sim::find_dof(n));
+    const std::string title = fmt::format(
+        "{}: captured (map {}) vs re-synthesised from {} fitted actionlets, rms {:.2f} deg (legs "
+        "{:.2f})",
+        fs::path(a.from_bvh).filename().string(), c->map.name, c->fit.actionlet_count(),
+        c->fit.rms_deg, c->fit.legs_rms_deg);
+    const sim::Clip resynth = sim::resynthesize(c->retargeted.clip, c->fit);
+    pipeline::CurvePlotOptions po;
+    po.dofs = dofs;
+    po.compare = &resynth;
+    po.compare_label = "re-synthesised";
+    po.title = title;
+    po.height_px = 400 * static_cast<int>((dofs.size() + 1) / 2) + 100;
+    if (Status s = pipeline::plot_curves(clip, o.plot, po); !s.ok()) return report(s.error());
+  }
+  std::printf("%s\n", summary(a.from_bvh, *c).c_str());
+  return kExitOk;
+}
+
+}  // namespace farm::mocap_cli

@@ -1,0 +1,219 @@
+#pragma once
+/// \file
+/// Actionlets from motion capture: a general BVH reader, retargeting onto the 22-DOF model with a
+/// JSON name map, segmentation of every DOF into actionlets and silences at its zero-velocity
+/// points (Eq. 4–5), a least-squares fit of the Eq. 1 profile to each actionlet, and the fitted
+/// actionlets as action units of the database format. The maths, the filter, the thresholds and
+/// the measured errors are in sim/README.md, "Motion capture".
+///
+/// Everything here is a pure function of its inputs: no threads, no global state except the
+/// compiled-in maps, which are immutable. Errors are values (`Result`) naming file, line and
+/// column (reader), the map field (maps) or the DOF (segmentation).
+
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <farm/base/math.h>
+#include <farm/base/result.h>
+#include <farm/sim/channel.h>
+#include <farm/sim/clip.h>
+#include <farm/sim/database.h>
+#include <farm/sim/skeleton.h>
+
+namespace farm::sim {
+
+// ---------------------------------------------------------------------------------------------
+// General BVH reader.
+
+/// What one value of a BVH frame line drives.
+enum class BvhChannel : std::uint8_t {
+  kXposition,
+  kYposition,
+  kZposition,
+  kXrotation,
+  kYrotation,
+  kZrotation
+};
+
+/// One ROOT or JOINT of a BVH hierarchy.
+struct BvhJoint {
+  std::string name;
+  int parent = -1;                   ///< index into BvhMotion::joints, -1 for the root
+  Vec3 offset{0.0};                  ///< from the parent, file units
+  std::vector<BvhChannel> channels;  ///< in file order; rotations apply in this order
+  int first_value = 0;               ///< index of its first value on a frame line
+  bool has_end_site = false;
+  Vec3 end_site{0.0};  ///< End Site offset, file units (valid when has_end_site)
+  int line = 0;        ///< line of its ROOT/JOINT keyword
+};
+
+/// Whether the first frame is a T-pose inserted by the converter (the cgspeed CMU files do it).
+enum class FirstFrame {
+  kAuto,  ///< skip it when it looks inserted (see sim/README.md, "Motion capture")
+  kSkip,
+  kKeep
+};
+
+/// Options of the reader.
+struct BvhReadOptions {
+  double scale_m = 0.0;  ///< metres per file unit, > 0; 0 = detect from the rest height
+  FirstFrame first_frame = FirstFrame::kAuto;
+};
+
+/// A BVH file as read: the hierarchy and the channel values of every kept frame.
+struct BvhMotion {
+  std::string source;            ///< file name used in messages
+  std::vector<BvhJoint> joints;  ///< file (depth-first, parent-first) order
+  int value_count = 0;           ///< values per frame line
+  int frames = 0;                ///< kept frames
+  double fps = 0.0;              ///< 1 / Frame Time, snapped to an integer within 1e-4 relative
+  std::vector<double> values;    ///< frames × value_count: file units and degrees
+  double scale_m = 1.0;          ///< metres per file unit (given or detected)
+  std::string unit;              ///< "given", "metres", "centimetres", "millimetres", "inches",
+                                 ///< "CMU units"
+  double rest_height_units = 0;  ///< height of the rest pose (joints and End Sites), file units
+  bool skipped_first_frame = false;
+
+  /// Joint index by name, or -1.
+  [[nodiscard]] int find(std::string_view name) const;
+  /// The values of kept frame k (precondition 0 ≤ k < frames).
+  [[nodiscard]] std::span<const double> frame(int k) const;
+};
+
+/// Parses any BVH: any hierarchy, any rotation order per joint (including 6-channel joints),
+/// End Sites, LF, CRLF or CR line endings, one frame per line. Errors read
+/// "<source>:<line>:<column>: <what>". Allocation failure is reported, never thrown.
+Result<BvhMotion> parse_bvh_motion(std::string_view text, std::string_view source,
+                                   const BvhReadOptions& options = {});
+/// Reads a file and parses it; `source` is the path.
+Result<BvhMotion> read_bvh_motion(const std::filesystem::path& path,
+                                  const BvhReadOptions& options = {});
+
+/// World rest positions (all channels 0) of every joint, file units.
+std::vector<Vec3> bvh_rest_positions(const BvhMotion& motion);
+/// World rotation and position (file units) of every joint on frame k. Sizes: joints.size().
+void bvh_pose(const BvhMotion& motion, int frame, std::span<Mat3> out_world_from_joint,
+              std::span<Vec3> out_position);
+
+// ---------------------------------------------------------------------------------------------
+// Name maps and retargeting.
+
+/// A map from BVH joint names to our 15 joints (assets/mocap/*.json, format in sim/README.md).
+struct BvhMap {
+  std::string name;                               ///< "cmu", "daz", or the file stem
+  std::array<std::string, kJointCount> joints;    ///< BVH joint driving each of ours
+  std::array<std::string, kJointCount> tips;      ///< rest direction of a leaf: "J" or "J/End"
+  std::array<std::string, kJointCount> contexts;  ///< "cmu.json: joints.l_knee" for messages
+};
+
+/// Parses a map's JSON; every key is consumed, all 15 joints must be mapped.
+Result<BvhMap> parse_bvh_map(std::string_view json_text, std::string_view source);
+/// Loads a map file.
+Result<BvhMap> load_bvh_map(const std::filesystem::path& path);
+/// A compiled-in map: "cmu" and "daz" (assets/mocap/) and "actionfarm" (our own BVH export);
+/// nullptr for another name.
+const BvhMap* builtin_bvh_map(std::string_view name);
+/// Names of the compiled-in maps.
+std::span<const std::string_view> builtin_bvh_map_names();
+
+/// What retarget() did besides the angles.
+struct RetargetReport {
+  double height_m = 0.0;                 ///< stature fitted to the capture's legs
+  double facing_deg = 0.0;               ///< rest heading removed (multiple of 90)
+  std::array<int, kDofCount> clamped{};  ///< samples clamped into each DOF's range
+  int clamped_total = 0;
+  std::array<double, kDofCount> worst_excess_deg{};  ///< largest clamp per DOF
+};
+
+/// A retargeted capture: the clip (angles, rates, root in metres, one label) and the report.
+struct Retargeted {
+  Clip clip;
+  RetargetReport report;
+};
+
+/// Maps every frame onto the 22-DOF model: each of our joints takes the world rotation of its
+/// BVH joint (which collapses intermediate joints such as spine chains and collars), corrected by
+/// the rest-pose alignment that turns our zero-pose bone direction into the BVH rest bone
+/// direction; the pelvis gives the heading; 3-DOF joints are decomposed in their Euler order,
+/// hinges take the angle of the child bone about their axis; angles are clamped into range.
+/// `action` names the clip and its label. Fails on a map joint missing from the hierarchy, a
+/// map that does not follow the hierarchy, or a rest pose that is not Y-up.
+Result<Retargeted> retarget(const BvhMotion& motion, const BvhMap& map, std::string_view action);
+
+// ---------------------------------------------------------------------------------------------
+// Segmentation and fitting.
+
+/// Zero-phase low-pass: a 2nd-order Butterworth run forward and backward (4th order, no lag),
+/// designed at cutoff_hz / 0.802 so that the pair is −3 dB at cutoff_hz (Winter, "Biomechanics and
+/// Motor Control of Human Movement", §3.4), with odd-reflected padding at both ends. Returns a
+/// series of the same size; fewer than 4 samples are returned unchanged.
+std::vector<double> lowpass_zero_phase(std::span<const double> x, double fps, double cutoff_hz);
+
+/// Options of segment_and_fit().
+struct SegmentOptions {
+  double cutoff_hz = 6.0;        ///< smoothing cutoff (> 0, < fps / 2)
+  double dead_band_deg = 2.0;    ///< a reversal smaller than this is noise, not a new actionlet
+  double rest_rate_deg_s = 8.0;  ///< slower than this (smoothed) is "not moving"
+  double min_silence_s = 0.1;    ///< a rest shorter than this is not a silence
+};
+
+/// One piece of a segmented DOF.
+struct CapturedSegment {
+  bool actionlet = false;  ///< false: a silence (the angle is held)
+  double begin_s = 0.0;    ///< in clip time (frame k at k / fps)
+  double end_s = 0.0;
+  double start_deg = 0.0;      ///< angle at begin_s
+  double amplitude_deg = 0.0;  ///< end − start (0 for a silence)
+  double T = 0.5;              ///< Eq. 1 shape parameter (actionlets), in [0.05, 0.95]
+  double fit_rms_deg_s = 0.0;  ///< velocity residual of the fit over the piece
+  double fit_rms_deg = 0.0;    ///< angle residual of the re-synthesis over the piece
+};
+
+/// The segmented and fitted clip.
+struct CaptureFit {
+  double fps = 0.0;
+  int frames = 0;
+  std::array<std::vector<CapturedSegment>, kDofCount> dofs;  ///< contiguous, [0, (frames−1)/fps]
+  std::vector<CapturedSegment> yaw;  ///< root.yaw relative to frame 0 (deg), the same way
+  std::array<double, kDofCount> dof_rms_deg{};  ///< re-synthesis error per DOF (deg)
+  double rms_deg = 0.0;                         ///< over all DOFs and frames
+  double legs_rms_deg = 0.0;                    ///< over the 10 leg DOFs (y12–y21)
+
+  /// The re-synthesised joint action of `dof` (actionlets and silences in clip time).
+  [[nodiscard]] Channel channel(int dof) const;
+  /// The re-synthesised root.yaw (relative to frame 0).
+  [[nodiscard]] Channel yaw_channel() const;
+  /// Number of actionlets over all DOFs.
+  [[nodiscard]] int actionlet_count() const;
+};
+
+/// Segments every DOF of `captured` into actionlets and silences and fits Eq. 1 to each
+/// actionlet (amplitude = the displacement between its zero-velocity points; duration and T by
+/// least squares on velocity); then re-synthesises and measures the RMS angle errors. Fails on
+/// options out of range or a clip with fewer than 2 frames.
+Result<CaptureFit> segment_and_fit(const Clip& captured, const SegmentOptions& options = {});
+
+/// `captured` with its angles and rates replaced by the re-synthesis and its segments by the
+/// fitted pieces (unit "captured").
+Clip resynthesize(const Clip& captured, const CaptureFit& fit);
+/// `captured` with the fitted pieces as its segments (angles untouched), for plotting.
+Clip with_segments(const Clip& captured, const CaptureFit& fit);
+
+/// The fitted actionlets as action units — `<prefix>_l_leg`, `_r_leg` (limb), `_l_arm`, `_r_arm`
+/// (limb), `_torso`, `_head` (joint), `_heading` (group: root.yaw), not periodic — and one action
+/// `action` placing them all at 0 s, lasting the clip. The result parses back with parse_database()
+/// and builds.
+Database captured_database(const CaptureFit& fit, const std::string& action,
+                           const std::string& prefix, const std::string& description,
+                           bool locomotion);
+
+/// The database JSON text (format of assets/actions/*.json, sim/README.md) of `db`'s units and
+/// actions; numbers are written so that they parse back exactly.
+std::string database_json(const Database& db, std::string_view description);
+
+}  // namespace farm::sim

@@ -1,0 +1,115 @@
+#!/usr/bin/env bash
+# End-to-end checks of `actionfarm import-bvh` and `actionfarm motion --from-bvh / --source
+# captured`: outputs, exit codes (2 on bad input), one-line errors naming the file and the field,
+# and no files left behind on failure. Usage: mocap_cli_test.sh path/to/actionfarm SHARED_DIR
+# (the CMU files of SHARED_DIR/assets-thirdparty are used when present, else those checks skip).
+set -u
+bin="$1"
+walk="$2/assets-thirdparty/mocap-cmu-walk-delfem2/walk.bvh"
+pirouette="$2/assets-thirdparty/mocap-cmu-pirouette/pirouette.bvh"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+pass=0
+failed=0
+ok() { pass=$((pass + 1)); }
+bad() { failed=$((failed + 1)); echo "FAIL: $*"; }
+
+# expect_error CODE NEEDLE ARGS...: exit code CODE, one stderr line containing NEEDLE, no new files.
+expect_error() {
+  local code="$1" needle="$2"
+  shift 2
+  local before after err rc
+  before=$(find "$work" -type f | sort)
+  "$bin" "$@" >"$work/.out" 2>"$work/.err"
+  rc=$?
+  err=$(cat "$work/.err")
+  rm -f "$work/.out" "$work/.err"
+  after=$(find "$work" -type f | sort)
+  [ "$rc" = "$code" ] || { bad "'$*' exited $rc, expected $code ($err)"; return; }
+  [ "$(printf '%s\n' "$err" | wc -l)" = 1 ] || { bad "'$*' printed more than one line: $err"; return; }
+  case "$err" in *"$needle"*) ;; *) bad "'$*' error lacks '$needle': $err"; return ;; esac
+  [ "$before" = "$after" ] || { bad "'$*' left files behind: $after"; return; }
+  ok
+}
+
+# A small BVH of our own hierarchy, written by `motion --bvh`, imports with the actionfarm map.
+"$bin" motion --action wave --fps 60 --out "$work/wave.json" --bvh "$work/wave.bvh" >/dev/null ||
+  bad "motion --bvh failed"
+if "$bin" import-bvh "$work/wave.bvh" --map actionfarm --action wave_back --out "$work/wave_db.json" >"$work/log"; then
+  grep -q '"format": "actionfarm.actions"' "$work/wave_db.json" && ok || bad "import-bvh wrote no database"
+  grep -q '"name": "wave_back_actionfarm_r_arm"' "$work/wave_db.json" && ok || bad "unit names"
+  grep -q "actionlets" "$work/log" && ok || bad "no summary line"
+  "$bin" actions --db "$work/wave_db.json" | grep -q "^wave_back " && ok || bad "captured action not listed"
+  "$bin" motion --action wave_back --source captured --captured "$work/wave_db.json" \
+    --out "$work/wave_back.json" >/dev/null && ok || bad "motion --source captured failed"
+  rm -f "$work/wave_db.json" "$work/wave_back.json" "$work/log"
+else
+  bad "import-bvh of our own BVH failed"
+fi
+
+# Bad input: exit 2, one line naming the file or flag and the value.
+printf 'HIERARCHY\r\nROOT a\r\n{\r\nOFFSET 0 0 0\r\nCHANNELS 3 Xrotation Yrotation Zrotation\r\n}\r\nMOTION\r\nFrames: 1\r\nFrame Time: 0.1\r\n1 2 x\r\n' >"$work/bad.bvh"
+expect_error 2 "bad.bvh:10:5: frame 0, value 3 (a Zrotation): expected a finite number, found 'x'" \
+  import-bvh "$work/bad.bvh" --action x --out "$work/x.json"
+head -c 120 "$work/bad.bvh" >"$work/cut.bvh"
+expect_error 2 "cut.bvh:" import-bvh "$work/cut.bvh" --action x --out "$work/x.json"
+expect_error 2 "no such file" import-bvh "$work/none.bvh" --action x --out "$work/x.json"
+expect_error 2 "--action: 'Walk'" import-bvh "$work/wave.bvh" --map actionfarm --action Walk --out "$work/x.json"
+expect_error 2 "--map: 'mystery'" import-bvh "$work/wave.bvh" --map mystery --action x --out "$work/x.json"
+expect_error 2 "--out: directory" import-bvh "$work/wave.bvh" --map actionfarm --action x --out "$work/no/x.json"
+expect_error 2 "--scale: scale = -1" import-bvh "$work/wave.bvh" --scale -1 --action x --out "$work/x.json"
+expect_error 2 "--tpose: 'maybe'" import-bvh "$work/wave.bvh" --tpose maybe --action x --out "$work/x.json"
+expect_error 2 "joints.sacroiliac: map 'cmu': 'Hips' is not a joint of" import-bvh "$work/wave.bvh" --map cmu --action x --out "$work/x.json"
+expect_error 2 "--source: 'recorded'" motion --action walk --source recorded --out "$work/x.json"
+expect_error 2 "--captured: '$work/nothing' does not exist" motion --action walk --source captured --captured "$work/nothing" --out "$work/x.json"
+expect_error 2 "--from-bvh: give at least one of" motion --from-bvh "$work/wave.bvh" --map actionfarm
+
+if [ -f "$walk" ]; then
+  "$bin" import-bvh "$walk" --map cmu --action walk --out "$work/walk_cmu.json" >"$work/log" && ok || bad "import-bvh walk.bvh failed"
+  grep -q "inserted T-pose skipped" "$work/log" && ok || bad "T-pose not reported: $(cat "$work/log")"
+  grep -q "CMU units" "$work/log" && ok || bad "unit not reported"
+  "$bin" motion --action walk --source captured --captured "$work/walk_cmu.json" --mutate --seed 4 \
+    --out "$work/walk.json" >/dev/null && ok || bad "captured walk mutation failed"
+  grep -q '"unit": "walk_cmu_l_leg"' "$work/walk.json" && ok || bad "captured units not in the motion"
+  "$bin" motion --action run --mutate --seed 4 --captured "$work/walk_cmu.json" --out "$work/run.json" >/dev/null &&
+    ok || bad "authored run with the captured pool failed"
+  "$bin" motion --from-bvh "$walk" --plot "$work/cmp.png" --out "$work/cap.json" --bvh "$work/cap.bvh" >/dev/null &&
+    ok || bad "motion --from-bvh failed"
+  head -c 8 "$work/cmp.png" | od -An -c | grep -q 'P   N   G' && ok || bad "cmp.png is not a PNG"
+  grep -q '"kind": "actionlet"' "$work/cap.json" && ok || bad "capture JSON lacks actionlets"
+  if command -v python3 >/dev/null; then
+    python3 - "$work/cmp.png" <<'PY' && ok || bad "cmp.png does not decode"
+import struct, sys, zlib
+d = open(sys.argv[1], "rb").read()
+i, idat, w, h = 8, b"", 0, 0
+while i < len(d):
+    n = struct.unpack(">I", d[i:i + 4])[0]
+    t = d[i + 4:i + 8]
+    if zlib.crc32(d[i + 4:i + 8 + n]) != struct.unpack(">I", d[i + 8 + n:i + 12 + n])[0]:
+        sys.exit("bad CRC")
+    if t == b"IHDR":
+        w, h = struct.unpack(">II", d[i + 8:i + 16])
+        depth, ctype = d[i + 16], d[i + 17]
+    if t == b"IDAT":
+        idat += d[i + 8:i + 8 + n]
+    i += 12 + n
+channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}[ctype]
+assert w == 1200 and h > 400, (w, h)
+assert len(zlib.decompress(idat)) == (w * channels * depth // 8 + 1) * h
+PY
+  fi
+  expect_error 2 "'hip' is not a joint of" import-bvh "$walk" --map daz --action x --out "$work/x.json"
+else
+  echo "SKIP: $walk is absent (../shared/assets-thirdparty)"
+fi
+if [ -f "$pirouette" ]; then
+  "$bin" import-bvh "$pirouette" --map daz --action pirouette --out "$work/pirouette.json" >"$work/log" &&
+    ok || bad "import-bvh pirouette.bvh failed"
+  grep -q "centimetres" "$work/log" && ok || bad "cm not detected"
+else
+  echo "SKIP: $pirouette is absent (../shared/assets-thirdparty)"
+fi
+ls "$work" | grep -q tmp && bad "temporary files left: $(ls "$work")" || ok
+
+echo "mocap_cli_test: $pass passed, $failed failed"
+[ "$failed" = 0 ]

@@ -33,6 +33,8 @@
 #include <farm/skin/humanoid.h>
 #include <farm/skin/retarget.h>
 
+#include "cli_common.h"
+
 #include <glm/gtc/quaternion.hpp>
 
 #include "mocap_cli.h"
@@ -41,14 +43,10 @@ namespace {
 
 namespace fs = std::filesystem;
 using namespace farm;
-
-constexpr int kExitOk = 0;
-constexpr int kExitBadInput = 2;
-
-int report(const Error& e) {
-  std::fprintf(stderr, "actionfarm: error: %s\n", e.what().c_str());
-  return kExitBadInput;
-}
+using cli::check_writable;
+using cli::kExitBadInput;
+using cli::kExitOk;
+using cli::report;
 
 struct MotionArgs {
   std::string action;
@@ -84,20 +82,6 @@ std::vector<std::string> split(const std::string& s) {
   }
   if (!cur.empty() || !out.empty()) out.push_back(cur);
   return out;
-}
-
-// An output path must have an existing, writable parent directory; checked before any work so
-// that a bad path leaves nothing behind.
-Status check_writable(const std::string& flag, const std::string& path) {
-  if (path.empty()) return Ok{};
-  fs::path parent = fs::path(path).parent_path();
-  if (parent.empty()) parent = ".";
-  std::error_code ec;
-  if (!fs::is_directory(parent, ec))
-    return fail(flag, fmt::format("directory '{}' of '{}' does not exist", parent.string(), path));
-  if (::access(parent.c_str(), W_OK) != 0)
-    return fail(flag, fmt::format("directory '{}' of '{}' is not writable", parent.string(), path));
-  return Ok{};
 }
 
 // "--insert SOURCE:T_BEGIN:T_END@T_TARGET" (seconds).

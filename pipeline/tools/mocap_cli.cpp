@@ -24,31 +24,18 @@
 #include <farm/sim/clip.h>
 #include <farm/sim/mocap.h>
 
+#include "cli_common.h"
+
 namespace farm::mocap_cli {
 namespace {
 
 namespace fs = std::filesystem;
+using cli::check_writable;
+using cli::kExitBadInput;
+using cli::kExitOk;
+using cli::report;
 
-constexpr int kExitOk = 0;
-constexpr int kExitBadInput = 2;
 constexpr const char* kDefaultCaptured = "assets/actions/captured";
-
-int report(const Error& e) {
-  std::fprintf(stderr, "actionfarm: error: %s\n", e.what().c_str());
-  return kExitBadInput;
-}
-
-Status check_writable(const std::string& flag, const std::string& path) {
-  if (path.empty()) return Ok{};
-  fs::path parent = fs::path(path).parent_path();
-  if (parent.empty()) parent = ".";
-  std::error_code ec;
-  if (!fs::is_directory(parent, ec))
-    return fail(flag, fmt::format("directory '{}' of '{}' does not exist", parent.string(), path));
-  if (::access(parent.c_str(), W_OK) != 0)
-    return fail(flag, fmt::format("directory '{}' of '{}' is not writable", parent.string(), path));
-  return Ok{};
-}
 
 // ---------------------------------------------------------------------------------------------
 // Reading, retargeting and fitting one BVH.

@@ -16,14 +16,17 @@
 #include <farm/base/io.h>
 #include <farm/sim/mocap.h>
 
+#include "bvh_text.h"
+
 namespace farm::sim {
 namespace {
+
+using namespace bvh_text_detail;
 
 // 1 / Frame Time within this relative distance of an integer is that integer: cgspeed writes
 // ".0083333" (120.0005 fps) and three.js ".00833333".
 constexpr double kFpsSnap = 1e-4;
 // Longest token quoted in an error message.
-constexpr std::size_t kQuoteMax = 40;
 // Deepest hierarchy accepted (recursion guard).
 constexpr int kMaxDepth = 256;
 // T-pose detection (FirstFrame::kAuto): the first frame has at least this fraction of its
@@ -33,72 +36,6 @@ constexpr double kZeroDeg = 1e-6;
 constexpr double kZeroFraction = 0.6;
 constexpr double kInsertedJumpRatio = 4.0;
 constexpr double kInsertedJumpDeg = 10.0;
-
-struct Token {
-  std::string_view text;
-  int line = 1;
-  int column = 1;
-};
-
-std::vector<Token> tokenize(std::string_view text, Token& end) {
-  std::vector<Token> tokens;
-  int line = 1;
-  int column = 1;
-  std::size_t i = 0;
-  auto space = [](char c) { return c == ' ' || c == '\t' || c == '\f' || c == '\v'; };
-  while (i < text.size()) {
-    const char ch = text[i];
-    if (ch == '\n' || ch == '\r') {
-      if (ch == '\r' && i + 1 < text.size() && text[i + 1] == '\n') ++i;
-      ++i;
-      ++line;
-      column = 1;
-      continue;
-    }
-    if (space(ch)) {
-      ++i;
-      ++column;
-      continue;
-    }
-    const std::size_t begin = i;
-    while (i < text.size() && !space(text[i]) && text[i] != '\n' && text[i] != '\r') ++i;
-    tokens.push_back(Token{text.substr(begin, i - begin), line, column});
-    column += static_cast<int>(i - begin);
-  }
-  end = Token{{}, line, column};
-  return tokens;
-}
-
-std::string quote(std::string_view s) {
-  if (s.size() <= kQuoteMax) return fmt::format("'{}'", s);
-  return fmt::format("'{}…'", s.substr(0, kQuoteMax));
-}
-
-bool parse_double(std::string_view s, double& out) {
-  if (s.size() > 1 && s.front() == '+' && s[1] != '-' && s[1] != '+') s.remove_prefix(1);
-  if (s.empty()) return false;
-  const char* last = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), last, out);
-  return ec == std::errc() && ptr == last && std::isfinite(out);
-}
-
-bool parse_int(std::string_view s, int& out) {
-  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-  const char* last = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), last, out);
-  return !s.empty() && ec == std::errc() && ptr == last;
-}
-
-bool iequals(std::string_view a, std::string_view b) {
-  if (a.size() != b.size()) return false;
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    char x = a[i], y = b[i];
-    if (x >= 'A' && x <= 'Z') x = static_cast<char>(x - 'A' + 'a');
-    if (y >= 'A' && y <= 'Z') y = static_cast<char>(y - 'A' + 'a');
-    if (x != y) return false;
-  }
-  return true;
-}
 
 bool parse_channel(std::string_view s, BvhChannel& out) {
   static constexpr std::array<std::pair<std::string_view, BvhChannel>, 6> kNames{{

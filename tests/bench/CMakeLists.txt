@@ -10,3 +10,8 @@ find_package(TBB CONFIG REQUIRED)
 add_executable(render_bench render_bench.cpp)
 target_link_libraries(render_bench PRIVATE farm::render farm::pipeline farm::skin farm::sim TBB::tbb
                                            benchmark::benchmark farm_warnings)
+
+add_executable(pipeline_bench pipeline_bench.cpp)
+target_link_libraries(pipeline_bench PRIVATE farm::pipeline farm::render farm::skin farm::sim
+                                             farm::camera TBB::tbb benchmark::benchmark
+                                             farm_warnings)

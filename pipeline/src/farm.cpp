@@ -963,6 +963,7 @@ Result<FarmSummary> run_farm(const FarmArgs& args) {
                      dir.c_str(), sum.rendered);
         sum.failed += static_cast<int>(todo.size()) - done;
         disk_full = true;
+        sum.disk_full = true;
         break;
       }
     } else {

@@ -860,6 +860,7 @@ int main(int argc, char** argv) {
       std::printf("farm: %d clips (%d rendered, %d already done, %d failed), %lld frames -> %s\n",
                   r->planned, r->rendered, r->skipped, r->failed, static_cast<long long>(r->frames),
                   fa.out_dir.c_str());
+    if (r->disk_full) return kExitBadInput;
     return r->failed > 0 ? 1 : kExitOk;
   }
   if (*merge) {

@@ -29,7 +29,8 @@ struct FarmSummary {
   int planned = 0;  ///< clips of this shard
   int skipped = 0;  ///< already finished and verified
   int rendered = 0;
-  int failed = 0;  ///< clips that failed (QA or I/O); listed on stderr
+  int failed = 0;          ///< clips that failed (QA or I/O); listed on stderr
+  bool disk_full = false;  ///< stopped at ENOSPC (finished clips kept; the CLI exits 2)
   std::int64_t frames = 0;
 };
 

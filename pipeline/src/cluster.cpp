@@ -5,10 +5,11 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <filesystem>
-#include <regex>
 #include <set>
+#include <string_view>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -100,9 +101,57 @@ std::string array_list(const std::vector<int>& tasks, int shards, int parallel) 
   return s;
 }
 
-Status check_word(const char* flag, const std::string& v, const std::regex& re, const char* what) {
-  if (!v.empty() && !std::regex_match(v, re))
-    return fail(flag, fmt::format("'{}' is not {}", v, what));
+bool all_digits(std::string_view s) {
+  return !s.empty() && s.find_first_not_of("0123456789") == std::string_view::npos;
+}
+
+// Slurm's time formats: "M", "M:S", "H:M:S", "D-H", "D-H:M", "D-H:M:S", UNLIMITED, INFINITE.
+bool slurm_time(std::string_view s) {
+  if (s == "UNLIMITED" || s == "INFINITE") return true;
+  const std::size_t dash = s.find('-');
+  if (dash != std::string_view::npos) {
+    if (!all_digits(s.substr(0, dash))) return false;
+    s.remove_prefix(dash + 1);
+  }
+  int groups = 0;
+  for (std::size_t start = 0;; ++groups) {
+    const std::size_t colon = s.find(':', start);
+    const std::string_view g =
+        s.substr(start, colon == std::string_view::npos ? colon : colon - start);
+    if (!all_digits(g) || (groups > 0 && g.size() > 2)) return false;
+    if (colon == std::string_view::npos) break;
+    start = colon + 1;
+  }
+  return groups <= 2;
+}
+
+// A size: digits with an optional K, M, G or T.
+bool slurm_size(std::string_view s) {
+  if (!s.empty() && std::string_view("KMGT").find(s.back()) != std::string_view::npos)
+    s.remove_suffix(1);
+  return all_digits(s);
+}
+
+// A partition, account or QOS name, or a comma-separated list of them.
+bool slurm_names(std::string_view s) {
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t comma = s.find(',', start);
+    const std::string_view n =
+        s.substr(start, comma == std::string_view::npos ? comma : comma - start);
+    if (n.empty()) return false;
+    for (char c : n)
+      if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '.' && c != '+' &&
+          c != '-')
+        return false;
+    if (comma == std::string_view::npos) return true;
+    start = comma + 1;
+  }
+}
+
+Status check_word(const char* flag, const std::string& v, bool (*valid)(std::string_view),
+                  const char* what) {
+  if (!v.empty() && !valid(v)) return fail(flag, fmt::format("'{}' is not {}", v, what));
   return Ok{};
 }
 
@@ -132,19 +181,16 @@ Result<SlurmJobs> slurm_command(const SlurmArgs& a) {
     return fail("--cpus-per-task", fmt::format("{} must be >= 1", a.cpus_per_task));
   if (a.array_parallel < 0)
     return fail("--max-running", fmt::format("{} must be >= 0", a.array_parallel));
-  // Slurm's own formats ("minutes", "MM:SS", "HH:MM:SS", "D-HH[:MM[:SS]]"; "4G"), checked
-  // here so that a typo fails now rather than in the queue.
-  static const std::regex kTime(R"(\d+(:\d{1,2}){0,2}|\d+-\d+(:\d{1,2}){0,2}|UNLIMITED|INFINITE)");
-  static const std::regex kMem(R"(\d+[KMGT]?)");
-  static const std::regex kName(R"([A-Za-z0-9_.+-]+(,[A-Za-z0-9_.+-]+)*)");
-  if (Status s = check_word("--time", a.time, kTime, "a Slurm time (MM, HH:MM:SS, D-HH:MM:SS)");
+  // Slurm's own formats, checked here so that a typo fails now rather than in the queue.
+  if (Status s =
+          check_word("--time", a.time, slurm_time, "a Slurm time (MM, HH:MM:SS, D-HH:MM:SS)");
       !s.ok())
     return s.error();
-  if (Status s = check_word("--mem", a.mem, kMem, "a Slurm size (e.g. 4000, 4G)"); !s.ok())
+  if (Status s = check_word("--mem", a.mem, slurm_size, "a Slurm size (e.g. 4000, 4G)"); !s.ok())
     return s.error();
   for (auto [flag, v] : {std::pair{"--partition", &a.partition}, std::pair{"--account", &a.account},
                          std::pair{"--qos", &a.qos}})
-    if (Status s = check_word(flag, *v, kName, "a Slurm name"); !s.ok()) return s.error();
+    if (Status s = check_word(flag, *v, slurm_names, "a Slurm name"); !s.ok()) return s.error();
 
   Result<CorpusSpec> spec = load_spec(a.spec);
   if (!spec.ok()) return spec.error();
@@ -292,11 +338,13 @@ Result<DatasetStatus> dataset_status(const std::string& dir_s, int shard_count, 
     if (rec.ok()) shard_count = (*rec).value("shards", 0);
   }
   if (shard_count == 0) {
-    static const std::regex kShard(R"(manifest\.shard-(\d+)-of-(\d+)\.jsonl)");
     for (const fs::directory_entry& e : fs::directory_iterator(dir, ec)) {
-      std::smatch m;
       const std::string name = e.path().filename().string();
-      if (std::regex_match(name, m, kShard)) shard_count = std::max(shard_count, std::stoi(m[2]));
+      int i = 0, n = 0;
+      char tail = 0;
+      if (std::sscanf(name.c_str(), "manifest.shard-%d-of-%d.jsonl%c", &i, &n, &tail) == 2 &&
+          name == fmt::format("manifest.shard-{}-of-{}.jsonl", i, n))
+        shard_count = std::max(shard_count, n);
     }
   }
   st.shard_count = std::max(1, shard_count);

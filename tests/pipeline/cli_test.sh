@@ -156,7 +156,7 @@ if [ "$(id -u)" = 0 ] && mkdir -p "$work/mnt" && mount -t tmpfs -o size=64k tmpf
   mount -o remount,size=240k "$work/mnt"
   err=$("$bin" farm --spec "$work/tiny.json" --out "$work/mnt/ds" --quiet --no-space-check 2>&1)
   rc=$?
-  [ "$rc" = 1 ] && ok || bad "farm on a full disk exited $rc"
+  [ "$rc" = 2 ] && ok || bad "farm on a full disk exited $rc"
   case "$err" in *"is full: stopping after "*" clip(s)"*) ok ;; *) bad "no disk-full message: $err" ;; esac
   n=$(wc -l <"$work/mnt/ds/manifest.jsonl")
   [ "$n" -ge 1 ] && [ "$n" -lt 4 ] && ok || bad "$n clips listed after the disk filled"

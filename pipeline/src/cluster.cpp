@@ -343,7 +343,7 @@ Result<DatasetStatus> dataset_status(const std::string& dir_s, int shard_count, 
       int i = 0, n = 0;
       char tail = 0;
       if (std::sscanf(name.c_str(), "manifest.shard-%d-of-%d.jsonl%c", &i, &n, &tail) == 2 &&
-          name == fmt::format("manifest.shard-{}-of-{}.jsonl", i, n))
+          name == manifest_name(i, n))
         shard_count = std::max(shard_count, n);
     }
   }

@@ -451,20 +451,15 @@ ClipOutcome Farm::render_clip(const ClipPlan& plan) {
                          f.frame, skeleton_.names[j]);
     }
     {
-      const std::size_t nj = J.size();
-      std::vector<FlowQa::Vec2> uv(nj), flow(nj);
-      std::vector<bool> usable(nj, false);
-      for (std::size_t j = 0; j < nj; ++j) {
-        uv[j] = f.camera.project(J[j]).pixel;
-        const int px = static_cast<int>(std::floor(uv[j].x));
-        const int py = static_cast<int>(std::floor(uv[j].y));
-        if (f.visibility[j] != Visibility::kVisible || px < 0 || py < 0 || px >= w || py >= h ||
-            fb.rgba.at(px, py, 3) < 0.5f)
-          continue;
-        usable[j] = true;
-        flow[j] = FlowQa::Vec2(fb.flow.at(px, py, 0), fb.flow.at(px, py, 1));
+      std::vector<FlowQa::Vec2> uv;
+      std::vector<bool> visible;
+      for (std::size_t j = 0; j < J.size(); ++j) {
+        uv.push_back(f.camera.project(J[j]).pixel);
+        visible.push_back(f.visibility[j] == Visibility::kVisible);
       }
-      flow_qa.add_frame(uv, usable, flow);
+      flow_qa.add_frame(
+          uv, visible, w, h, [&](int x, int y) { return fb.rgba.at(x, y, 3); },
+          [&](int x, int y) { return FlowQa::Vec2(fb.flow.at(x, y, 0), fb.flow.at(x, y, 1)); });
     }
     if (overlay) {
       std::vector<std::array<double, 2>> uv;
@@ -1131,19 +1126,15 @@ Result<std::vector<std::string>> verify_dataset(const std::string& dir_s) {
           problems.push_back(fmt::format("{} frame {}: EXR without A / flow.X / flow.Y", id, k));
           break;
         }
-        std::vector<FlowQa::Vec2> uv, flow(names.size());
-        std::vector<bool> usable(names.size(), false);
+        std::vector<FlowQa::Vec2> uv;
+        std::vector<bool> visible;
         for (std::size_t j = 0; j < names.size(); ++j) {
           uv.emplace_back(f["joints_2d"][j][0].get<double>(), f["joints_2d"][j][1].get<double>());
-          const int px = static_cast<int>(std::floor(uv[j].x));
-          const int py = static_cast<int>(std::floor(uv[j].y));
-          if (f["visibility"][j] != "visible" || px < 0 || py < 0 || px >= im.width ||
-              py >= im.height || im.at(px, py, ca) < 0.5f)
-            continue;
-          usable[j] = true;
-          flow[j] = FlowQa::Vec2(im.at(px, py, cx), im.at(px, py, cy));
+          visible.push_back(f["visibility"][j] == "visible");
         }
-        flow_qa.add_frame(uv, usable, flow);
+        flow_qa.add_frame(
+            uv, visible, im.width, im.height, [&](int x, int y) { return im.at(x, y, ca); },
+            [&](int x, int y) { return FlowQa::Vec2(im.at(x, y, cx), im.at(x, y, cy)); });
       }
       if (std::optional<std::string> bad = flow_qa.failure(); bad)
         problems.push_back(fmt::format("{}: {}", id, *bad));

@@ -6,6 +6,7 @@
 // median(b) over at least kMinPairs pairs (a zero flow scores 1, a reversed one 2; correct flow
 // scores 0.02–0.2 on the default corpus, the joints sitting a few cm inside the surface).
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <optional>
 #include <string>
@@ -41,6 +42,25 @@ class FlowQa {
     prev_usable_ = usable;
     prev_flow_ = flow;
     has_prev_ = true;
+  }
+
+  // The same from a frame's buffers: the flow is sampled at each joint's pixel, which counts
+  // where the joint is visible, inside the width × height image and on the body (alpha(x, y) ≥
+  // 0.5); flow(x, y) returns the flow there.
+  template <class Alpha, class Flow>
+  void add_frame(const std::vector<Vec2>& uv, const std::vector<bool>& visible, int width,
+                 int height, Alpha alpha, Flow flow) {
+    std::vector<bool> usable(uv.size(), false);
+    std::vector<Vec2> sampled(uv.size());
+    for (std::size_t j = 0; j < uv.size(); ++j) {
+      const int px = static_cast<int>(std::floor(uv[j].x));
+      const int py = static_cast<int>(std::floor(uv[j].y));
+      if (!visible[j] || px < 0 || py < 0 || px >= width || py >= height || alpha(px, py) < 0.5f)
+        continue;
+      usable[j] = true;
+      sampled[j] = flow(px, py);
+    }
+    add_frame(uv, usable, sampled);
   }
 
   std::size_t pairs() const { return err_.size(); }

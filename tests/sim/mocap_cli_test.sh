@@ -9,28 +9,8 @@ walk="$2/assets-thirdparty/mocap-cmu-walk-delfem2/walk.bvh"
 pirouette="$2/assets-thirdparty/mocap-cmu-pirouette/pirouette.bvh"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
-pass=0
-failed=0
-ok() { pass=$((pass + 1)); }
-bad() { failed=$((failed + 1)); echo "FAIL: $*"; }
-
-# expect_error CODE NEEDLE ARGS...: exit code CODE, one stderr line containing NEEDLE, no new files.
-expect_error() {
-  local code="$1" needle="$2"
-  shift 2
-  local before after err rc
-  before=$(find "$work" -type f | sort)
-  "$bin" "$@" >"$work/.out" 2>"$work/.err"
-  rc=$?
-  err=$(cat "$work/.err")
-  rm -f "$work/.out" "$work/.err"
-  after=$(find "$work" -type f | sort)
-  [ "$rc" = "$code" ] || { bad "'$*' exited $rc, expected $code ($err)"; return; }
-  [ "$(printf '%s\n' "$err" | wc -l)" = 1 ] || { bad "'$*' printed more than one line: $err"; return; }
-  case "$err" in *"$needle"*) ;; *) bad "'$*' error lacks '$needle': $err"; return ;; esac
-  [ "$before" = "$after" ] || { bad "'$*' left files behind: $after"; return; }
-  ok
-}
+# shellcheck source=../cli_lib.sh
+source "$(dirname "${BASH_SOURCE[0]}")/../cli_lib.sh"
 
 # A small BVH of our own hierarchy, written by `motion --bvh`, imports with the actionfarm map.
 "$bin" motion --action wave --fps 60 --out "$work/wave.json" --bvh "$work/wave.bvh" >/dev/null ||

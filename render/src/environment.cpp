@@ -12,6 +12,8 @@
 #include <farm/base/math.h>
 #include <farm/base/result.h>
 
+#include "fast_math.h"
+
 namespace farm::render {
 namespace {
 
@@ -68,9 +70,9 @@ int find_interval_guided(const float* cdf, int n, const std::uint32_t* guide, in
 // is periodic in azimuth) and clamps in y (the poles have no neighbour across).
 Vec3f bilinear(const std::vector<float>& rgb, int w, int h, float x_px, float y_px) {
   const float fx = x_px - 0.5f, fy = y_px - 0.5f;
-  const float x_floor = std::floor(fx), y_floor = std::floor(fy);
-  const float tx = fx - x_floor, ty = fy - y_floor;
-  int x0 = static_cast<int>(x_floor), y0 = static_cast<int>(y_floor);
+  // fx, fy are in [−0.5, w], [−0.5, h] (map_pixel clamps them).
+  int x0 = fast::floor_int(fx), y0 = fast::floor_int(fy);
+  const float tx = fx - static_cast<float>(x0), ty = fy - static_cast<float>(y0);
   if (x0 < 0) x0 += w;
   if (x0 >= w) x0 -= w;
   const int x1 = x0 + 1 == w ? 0 : x0 + 1;
@@ -88,8 +90,8 @@ Vec3f bilinear(const std::vector<float>& rgb, int w, int h, float x_px, float y_
 // Continuous pixel coordinates of a map-frame direction (the convention in environment.h).
 // False for a non-finite direction.
 bool map_pixel(Vec3f d_map, int w, int h, float& x_px, float& y_px) {
-  const float u = 0.5f + std::atan2(d_map.z, d_map.x) * (0.5f / kPiF);
-  const float t = 0.5f - std::asin(std::clamp(d_map.y, -1.0f, 1.0f)) / kPiF;  // 1 − v
+  const float u = 0.5f + fast::atan2(d_map.z, d_map.x) * (0.5f / kPiF);
+  const float t = 0.5f - fast::asin(std::clamp(d_map.y, -1.0f, 1.0f)) / kPiF;  // 1 − v
   if (std::isnan(u) || std::isnan(t)) return false;
   x_px = std::clamp(u, 0.0f, 1.0f) * static_cast<float>(w);
   y_px = std::clamp(t, 0.0f, 1.0f) * static_cast<float>(h);
@@ -270,8 +272,9 @@ EnvSample Environment::sample(float u1, float u2) const {
   if (uniform_) {
     const float y = 1.0f - 2.0f * u1;
     const float r = std::sqrt(std::max(0.0f, 1.0f - y * y));
-    const float phi = 2.0f * kPiF * u2;
-    s.direction = Vec3f(r * std::cos(phi), y, r * std::sin(phi));
+    float sin_phi, cos_phi;
+    fast::sincos_turns(u2, sin_phi, cos_phi);
+    s.direction = Vec3f(r * cos_phi, y, r * sin_phi);
     s.radiance = uniform_rgb_;
     s.pdf = kInv4PiF;
     return s;
@@ -288,10 +291,11 @@ EnvSample Environment::sample(float u1, float u2) const {
 
   const float x_px = static_cast<float>(x) + std::min(du, kOneMinusEpsilon);
   const float y_px = static_cast<float>(y) + std::min(dv, kOneMinusEpsilon);
-  const float theta = kPiF * y_px / static_cast<float>(height_);
-  const float phi = 2.0f * kPiF * x_px / static_cast<float>(width_) - kPiF;
-  const float sin_theta = std::sin(theta);
-  const Vec3f d_map(sin_theta * std::cos(phi), std::cos(theta), sin_theta * std::sin(phi));
+  // θ = π y_px / h, φ = 2π x_px / w − π, as turns.
+  float sin_theta, cos_theta, sin_phi, cos_phi;
+  fast::sincos_turns(0.5f * y_px / static_cast<float>(height_), sin_theta, cos_theta);
+  fast::sincos_turns(x_px / static_cast<float>(width_) - 0.5f, sin_phi, cos_phi);
+  const Vec3f d_map(sin_theta * cos_phi, cos_theta, sin_theta * sin_phi);
   // world_from_map = rotation_y(+rotation).
   s.direction = Vec3f(rotation_cos_ * d_map.x + rotation_sin_ * d_map.z, d_map.y,
                       -rotation_sin_ * d_map.x + rotation_cos_ * d_map.z);

@@ -12,6 +12,7 @@
 #include <farm/base/check.h>
 #include <farm/base/rng.h>
 
+#include "fast_math.h"
 #include "sampler.h"
 #include "scene_impl.h"
 
@@ -48,16 +49,25 @@ float power_heuristic(float a, float b) {
 Vec3f bilinear(const Image& img, float u, float v, bool wrap) {
   const float x = u * static_cast<float>(img.width) - 0.5f;
   const float y = v * static_cast<float>(img.height) - 0.5f;
-  const float fx = std::floor(x), fy = std::floor(y);
-  const float tx = x - fx, ty = y - fy;
-  auto ix = [&](int i) {
-    return wrap ? ((i % img.width) + img.width) % img.width : std::clamp(i, 0, img.width - 1);
+  const int ix0 = fast::floor_int(x), iy0 = fast::floor_int(y);
+  const float tx = x - static_cast<float>(ix0), ty = y - static_cast<float>(iy0);
+  // One modulo a coordinate: the second texel is the first's neighbour.
+  auto wrapped = [](int i, int n) {
+    const int r = i % n;
+    return r < 0 ? r + n : r;
   };
-  auto iy = [&](int i) {
-    return wrap ? ((i % img.height) + img.height) % img.height : std::clamp(i, 0, img.height - 1);
-  };
-  const int x0 = ix(static_cast<int>(fx)), x1 = ix(static_cast<int>(fx) + 1);
-  const int y0 = iy(static_cast<int>(fy)), y1 = iy(static_cast<int>(fy) + 1);
+  int x0, x1, y0, y1;
+  if (wrap) {
+    x0 = wrapped(ix0, img.width);
+    x1 = x0 + 1 == img.width ? 0 : x0 + 1;
+    y0 = wrapped(iy0, img.height);
+    y1 = y0 + 1 == img.height ? 0 : y0 + 1;
+  } else {
+    x0 = std::clamp(ix0, 0, img.width - 1);
+    x1 = std::clamp(ix0 + 1, 0, img.width - 1);
+    y0 = std::clamp(iy0, 0, img.height - 1);
+    y1 = std::clamp(iy0 + 1, 0, img.height - 1);
+  }
   auto px = [&](int xx, int yy) {
     const float* p = &img.pixels[img.index(xx, yy)];
     return Vec3f(p[0], p[1], p[2]);
@@ -168,17 +178,21 @@ bool bsdf_sample(const Bsdf& s, Vec3f wo, float u_lobe, Vec2f u, Vec3f& wi) {
     const float lensq = vh.x * vh.x + vh.y * vh.y;
     const Vec3f t1 = lensq > 0.0f ? Vec3f(-vh.y, vh.x, 0.0f) / std::sqrt(lensq) : Vec3f(1, 0, 0);
     const Vec3f t2 = glm::cross(vh, t1);
-    const float r = std::sqrt(u.x), phi = 2.0f * kPiF * u.y;
-    const float p1 = r * std::cos(phi);
-    float p2 = r * std::sin(phi);
+    const float r = std::sqrt(u.x);
+    float sin_phi, cos_phi;
+    fast::sincos_turns(u.y, sin_phi, cos_phi);
+    const float p1 = r * cos_phi;
+    float p2 = r * sin_phi;
     const float sh = 0.5f * (1.0f + vh.z);
     p2 = (1.0f - sh) * std::sqrt(std::max(0.0f, 1.0f - p1 * p1)) + sh * p2;
     const Vec3f nh = t1 * p1 + t2 * p2 + vh * std::sqrt(std::max(0.0f, 1.0f - p1 * p1 - p2 * p2));
     const Vec3f m = glm::normalize(Vec3f(a * nh.x, a * nh.y, std::max(1e-6f, nh.z)));
     wi = 2.0f * glm::dot(wo, m) * m - wo;
   } else {
-    const float r = std::sqrt(u.x), phi = 2.0f * kPiF * u.y;
-    wi = Vec3f(r * std::cos(phi), r * std::sin(phi), std::sqrt(std::max(0.0f, 1.0f - u.x)));
+    const float r = std::sqrt(u.x);
+    float sin_phi, cos_phi;
+    fast::sincos_turns(u.y, sin_phi, cos_phi);
+    wi = Vec3f(r * cos_phi, r * sin_phi, std::sqrt(std::max(0.0f, 1.0f - u.x)));
   }
   return wi.z > 0.0f;
 }
@@ -235,9 +249,10 @@ Surface shade_point(const Scene::Impl& s, const Hit& h, Vec3f org, Vec3f dir, fl
 Vec3f sample_sun(const SunData& sun, Vec2f u) {
   const float cos_t = 1.0f - u.x * (1.0f - sun.cos_max);
   const float sin_t = std::sqrt(std::max(0.0f, 1.0f - cos_t * cos_t));
-  const float phi = 2.0f * kPiF * u.y;
-  return glm::normalize(sun.frame_t * (sin_t * std::cos(phi)) +
-                        sun.frame_b * (sin_t * std::sin(phi)) + sun.direction * cos_t);
+  float sin_phi, cos_phi;
+  fast::sincos_turns(u.y, sin_phi, cos_phi);
+  return glm::normalize(sun.frame_t * (sin_t * cos_phi) + sun.frame_b * (sin_t * sin_phi) +
+                        sun.direction * cos_t);
 }
 
 struct PixelContext {
@@ -577,8 +592,9 @@ void RenderJob::run() const {
                 if (st.aperture_radius_m > 0.0f) {
                   // Concentric-free polar disc sampling (uniform by area).
                   const float rr = st.aperture_radius_m * std::sqrt(lens.x);
-                  const float phi = 2.0f * kPiF * lens.y;
-                  o_cam = Vec3f(rr * std::cos(phi), rr * std::sin(phi), 0.0f);
+                  float sin_phi, cos_phi;
+                  fast::sincos_turns(lens.y, sin_phi, cos_phi);
+                  o_cam = Vec3f(rr * cos_phi, rr * sin_phi, 0.0f);
                   d_cam = d_cam * st.focus_distance_m - o_cam;
                 }
                 dir[n] = glm::normalize(cf.world_from_camera * d_cam);

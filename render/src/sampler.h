@@ -61,6 +61,15 @@ struct Sobol1Table {
 };
 inline constexpr Sobol1Table kSobol1Table{};
 
+// Bit reversal of a byte, as a table.
+struct Reverse8Table {
+  std::uint8_t r[256];
+  constexpr Reverse8Table() : r() {
+    for (std::uint32_t b = 0; b < 256; ++b) r[b] = static_cast<std::uint8_t>(reverse_bits(b) >> 24);
+  }
+};
+inline constexpr Reverse8Table kReverse8{};
+
 class Sampler {
  public:
   Sampler(std::uint64_t pixel_seed, std::uint32_t index)
@@ -75,7 +84,9 @@ class Sampler {
     // and its van der Corput value reverse_bits(that) = s & 0xFFFF0000: the same bits as
     // nested_uniform_scramble() followed by sobol0(), without two of the three reversals.
     const std::uint32_t s = laine_karras(reversed_index_, static_cast<std::uint32_t>(h));
-    const std::uint32_t i = reverse_bits(s) & 0xFFFFu;
+    // reverse_bits(s) & 0xFFFF: the top 16 bits of s reversed, a byte at a time.
+    const std::uint32_t i = static_cast<std::uint32_t>(kReverse8.r[s >> 24]) |
+                            static_cast<std::uint32_t>(kReverse8.r[(s >> 16) & 0xFFu]) << 8;
     const std::uint32_t x = (s & 0xFFFF0000u) ^ static_cast<std::uint32_t>(h >> 32);
     const std::uint32_t y = (kSobol1Table.lo[i & 0xFFu] ^ kSobol1Table.hi[i >> 8]) ^
                             static_cast<std::uint32_t>(h2 >> 32);

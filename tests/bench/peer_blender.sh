@@ -8,6 +8,8 @@
 #       [--map-resolution N]  (Cycles world importance map; Blender's default is 1024)
 #       [--sun W/m2] [--sun-elevation DEG] [--sun-azimuth DEG] [--sun-angle DEG]  (sun check;
 #       default azimuth: 45 deg to the side of the camera, so the lit side is seen)
+#       [--cpus LIST]  (taskset CPU list for both renderers, e.g. 0 with --threads 1: on a VM whose
+#       vCPUs differ in speed, an unpinned 1-thread run lands on either and the pairs disagree)
 #
 # What the numbers include:
 #   ours frame      the "frame N: X s" our CLI prints: the pixel loop only (scene already built and
@@ -23,7 +25,7 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 spp=16 bounces=1 threads=2 width=320 height=240 reps=5 frame=20 camera=0 map_res=256
-bin="" out="$root/build/peer-blender" persistent="" checks=1
+bin="" out="$root/build/peer-blender" persistent="" checks=1 cpus=""
 sun=3 sun_elev=40 sun_azim="" sun_angle=2 env_strength=1
 usage() { sed -n '2,/^set -euo/p' "$0" | sed '$d; s/^# \{0,1\}//'; exit "${1:-0}"; }
 while [[ $# -gt 0 ]]; do
@@ -45,6 +47,7 @@ while [[ $# -gt 0 ]]; do
     --sun-azimuth) sun_azim="$2"; shift 2 ;;
     --sun-angle) sun_angle="$2"; shift 2 ;;
     --no-checks) checks=0; shift ;;
+    --cpus) cpus="$2"; shift 2 ;;
     -h|--help) usage 0 ;;
     *) echo "peer_blender.sh: unknown argument '$1'" >&2; usage 2 >&2 ;;
   esac
@@ -73,7 +76,9 @@ out="$(cd "$out" && pwd)"
 py="$here/peer_blender.py"
 blender_run() {  # blender_run LOG ARGS... ; Blender's chatter goes to LOG
   local logf="$1"; shift
-  if ! timeout 600 blender -b --factory-startup --python "$py" -- "$@" >"$logf" 2>&1; then
+  local pin=()
+  [[ -n "$cpus" ]] && pin=(taskset -c "$cpus")
+  if ! timeout 600 "${pin[@]}" blender -b --factory-startup --python "$py" -- "$@" >"$logf" 2>&1; then
     echo "Blender failed; last lines of $logf:" >&2; tail -30 "$logf" >&2; exit 1
   fi
 }

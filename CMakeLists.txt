@@ -15,8 +15,8 @@ option(FARM_BUILD_BENCH "Build the Google Benchmark binaries" ON)
 add_library(farm_warnings INTERFACE)
 target_compile_options(farm_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
                                                -Wno-sign-conversion)
-# Same bytes whatever -march a user adds: GCC would otherwise fuse a * b + c into one FMA
-# (rounded once) wherever the target has FMA, and renders would differ between builds.
+# No fused multiply-adds: with a -march that has FMA, GCC would otherwise fuse a * b + c (rounded
+# once instead of twice), and renders would differ between builds (x86-64-v3 checked: same bytes).
 target_compile_options(farm_warnings INTERFACE -ffp-contract=off)
 if(FARM_WERROR)
   target_compile_options(farm_warnings INTERFACE -Werror)

@@ -5,7 +5,7 @@
 // atanf, asinf). Maximum absolute errors against double-precision libm over their domains, measured
 // on dense sweeps: sin/cos 9.1e-8, atan2 2.7e-7 rad, asin 1.7e-7 rad (render_tests FastMath.* check
 // 1.5e-7, 3e-7 and 3e-7). Plain IEEE float arithmetic only (the build passes -ffp-contract=off,
-// so no FMA is formed), so the results are the same bits on every x86-64 machine and -march,
+// so no FMA is formed), so the results are the same bits on every x86-64 machine,
 // unlike libm, which picks FMA or SSE variants at load time.
 // NaN inputs give NaN.
 #include <cmath>

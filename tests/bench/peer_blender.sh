@@ -8,6 +8,8 @@
 #       [--map-resolution N]  (Cycles world importance map; Blender's default is 1024)
 #       [--sun W/m2] [--sun-elevation DEG] [--sun-azimuth DEG] [--sun-angle DEG]  (sun check;
 #       default azimuth: 45 deg to the side of the camera, so the lit side is seen)
+#       [--zoom F]  (focal length × F about the principal point: the body fills more of the frame,
+#       so the timing weighs path tracing on the body, not background lookups)
 #       [--cpus LIST]  (taskset CPU list for both renderers, e.g. 0 with --threads 1: on a VM whose
 #       vCPUs differ in speed, an unpinned 1-thread run lands on either and the pairs disagree)
 #
@@ -25,7 +27,7 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 spp=16 bounces=1 threads=2 width=320 height=240 reps=5 frame=20 camera=0 map_res=256
-bin="" out="$root/build/peer-blender" persistent="" checks=1 cpus=""
+bin="" out="$root/build/peer-blender" persistent="" checks=1 cpus="" zoom=1
 sun=3 sun_elev=40 sun_azim="" sun_angle=2 env_strength=1
 usage() { sed -n '2,/^set -euo/p' "$0" | sed '$d; s/^# \{0,1\}//'; exit "${1:-0}"; }
 while [[ $# -gt 0 ]]; do
@@ -48,6 +50,7 @@ while [[ $# -gt 0 ]]; do
     --sun-angle) sun_angle="$2"; shift 2 ;;
     --no-checks) checks=0; shift ;;
     --cpus) cpus="$2"; shift 2 ;;
+    --zoom) zoom="$2"; shift 2 ;;
     -h|--help) usage 0 ;;
     *) echo "peer_blender.sh: unknown argument '$1'" >&2; usage 2 >&2 ;;
   esac
@@ -92,6 +95,14 @@ cd "$out"
 "$bin" cameras --motion walk.json --out cams >/dev/null
 cam="$out/cams/camera_$(printf %03d "$camera").yml"
 [[ -f "$cam" ]] || { echo "no camera $cam" >&2; exit 1; }
+if [[ "$zoom" != 1 ]]; then
+  zcam="$out/cams/camera_zoom.yml"
+  awk -v z="$zoom" '/camera_matrix/{k=1}
+       k && /data:/ { sub(/.*\[ */, ""); n = split($0, v, / *, */);
+         printf "   data: [ %.17g, 0., %.17g, 0., %.17g, %.17g,\n", v[1] * z, v[3], v[5] * z, v[6];
+         k = 0; next } {print}' "$cam" >"$zcam"
+  cam="$zcam"
+fi
 "$bin" pose --motion walk.json --frame "$frame" --out posed.glb >/dev/null
 blender_run env.log env env.exr
 if [[ -z "$sun_azim" ]]; then

@@ -105,6 +105,17 @@ bool all_digits(std::string_view s) {
   return !s.empty() && s.find_first_not_of("0123456789") == std::string_view::npos;
 }
 
+// True when valid(field, index) holds for every `sep`-separated field of s (index from 0).
+template <class Valid>
+bool every_field(std::string_view s, char sep, Valid valid) {
+  for (int i = 0;; ++i) {
+    const std::size_t end = s.find(sep);
+    if (!valid(s.substr(0, end), i)) return false;
+    if (end == std::string_view::npos) return true;
+    s.remove_prefix(end + 1);
+  }
+}
+
 // Slurm's time formats: "M", "M:S", "H:M:S", "D-H", "D-H:M", "D-H:M:S", UNLIMITED, INFINITE.
 bool slurm_time(std::string_view s) {
   if (s == "UNLIMITED" || s == "INFINITE") return true;
@@ -113,16 +124,10 @@ bool slurm_time(std::string_view s) {
     if (!all_digits(s.substr(0, dash))) return false;
     s.remove_prefix(dash + 1);
   }
-  int groups = 0;
-  for (std::size_t start = 0;; ++groups) {
-    const std::size_t colon = s.find(':', start);
-    const std::string_view g =
-        s.substr(start, colon == std::string_view::npos ? colon : colon - start);
-    if (!all_digits(g) || (groups > 0 && g.size() > 2)) return false;
-    if (colon == std::string_view::npos) break;
-    start = colon + 1;
-  }
-  return groups <= 2;
+  // Up to three groups; all but the first of one or two digits.
+  return every_field(s, ':', [](std::string_view g, int i) {
+    return i <= 2 && all_digits(g) && (i == 0 || g.size() <= 2);
+  });
 }
 
 // A size: digits with an optional K, M, G or T.
@@ -134,19 +139,12 @@ bool slurm_size(std::string_view s) {
 
 // A partition, account or QOS name, or a comma-separated list of them.
 bool slurm_names(std::string_view s) {
-  std::size_t start = 0;
-  while (true) {
-    const std::size_t comma = s.find(',', start);
-    const std::string_view n =
-        s.substr(start, comma == std::string_view::npos ? comma : comma - start);
-    if (n.empty()) return false;
-    for (char c : n)
-      if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '.' && c != '+' &&
-          c != '-')
-        return false;
-    if (comma == std::string_view::npos) return true;
-    start = comma + 1;
-  }
+  return every_field(s, ',', [](std::string_view n, int) {
+    return !n.empty() && std::all_of(n.begin(), n.end(), [](char c) {
+      return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '.' || c == '+' ||
+             c == '-';
+    });
+  });
 }
 
 Status check_word(const char* flag, const std::string& v, bool (*valid)(std::string_view),

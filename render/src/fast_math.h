@@ -11,6 +11,8 @@
 #include <cmath>
 #include <cstdint>
 
+#include <farm/base/math.h>
+
 namespace farm::render::fast {
 
 /// floor(x) as an int for |x| < 2^31 (exactly std::floor there); without SSE4.1's roundss,
@@ -20,9 +22,9 @@ inline int floor_int(float x) {
   return static_cast<float>(i) > x ? i - 1 : i;
 }
 
-inline constexpr float kPi = 3.14159265358979f;
-inline constexpr float kHalfPi = 1.57079632679490f;
-inline constexpr float kQuarterPi = 0.785398163397448f;
+inline constexpr float kPi = static_cast<float>(farm::kPi);
+inline constexpr float kHalfPi = kPi / 2;  // exact: halving a float
+inline constexpr float kQuarterPi = kPi / 4;
 
 // sin and cos of x in [−π/4, π/4].
 inline float sin_kernel(float x) {

@@ -4,6 +4,9 @@
 #include <cmath>
 #include <limits>
 #include <optional>
+#if defined(__SSE__)
+#include <xmmintrin.h>
+#endif
 
 #include <fmt/format.h>
 #include <tbb/blocked_range.h>
@@ -91,7 +94,7 @@ struct Bsdf {
   Vec3f wo{0.0f};          // local outgoing direction
   float a2 = 0.0f;         // alpha²
   float g1_wo = 0.0f;      // smith_g1(wo.z, a2)
-  float v_wo = 0.0f;       // sqrt(wo.z² (1 − a2) + a2), the wo factor of smith_v
+  float v_wo = 0.0f;       // sqrt(wo.z² (1 − a2) + a2), the wo factor of the Smith visibility
   float four_wo_z = 1.0f;  // 4 wo.z
 };
 
@@ -107,20 +110,8 @@ Vec3f schlick(Vec3f f0, float cos_t, float grazing) {
   return f0 + (Vec3f(1.0f) - f0) * (grazing * m2 * m2 * m);
 }
 
-float ggx_d(float nh, float a2) {
-  const float d = nh * nh * (a2 - 1.0f) + 1.0f;
-  return a2 / (kPiF * d * d);
-}
-
 float smith_g1(float nv, float a2) {
   return 2.0f * nv / (nv + std::sqrt(a2 + (1.0f - a2) * nv * nv));
-}
-
-// Height-correlated Smith visibility V = G2 / (4 NL NV), with v_nv = sqrt(nv² (1 − a2) + a2).
-float smith_v(float nl, float nv, float v_nv, float a2) {
-  const float gv = nl * v_nv;
-  const float gl = nv * std::sqrt(nl * nl * (1.0f - a2) + a2);
-  return 0.5f / (gv + gl);
 }
 
 Bsdf make_bsdf(Vec3f ns, Vec3f base, const Material& m, float nv) {
@@ -149,23 +140,86 @@ void set_wo(Bsdf& s, Vec3f wo) {
   s.four_wo_z = 4.0f * wo.z;
 }
 
+// Four float lanes (a GCC/Clang vector extension: SSE on x86-64, NEON on arm64). IEEE +, −, ×,
+// ÷ and √ round a lane exactly as they round a lone float, so code written once for F = float and
+// F = F4 gives every lane the scalar result bit for bit (the build has -ffp-contract=off).
+using F4 = float __attribute__((vector_size(16)));
+
+F4 sqrt_lanes(F4 x) {
+#if defined(__SSE__)
+  return _mm_sqrt_ps(x);
+#else
+  return F4{std::sqrt(x[0]), std::sqrt(x[1]), std::sqrt(x[2]), std::sqrt(x[3])};
+#endif
+}
+float sqrt_lanes(float x) { return std::sqrt(x); }
+// std::max(x, 0) and std::clamp(x, 0, 1), lane-wise with the same NaN behaviour.
+template <class F>
+F max0(F x) {
+  return x < F{} ? F{} : x;
+}
+template <class F>
+F clamp01(F x) {
+  const F one = F{} + 1.0f;
+  return x < F{} ? F{} : (one < x ? one : x);
+}
+
+constexpr float kInvPiF = 1.0f / kPiF;
+
+// f · cos and the sampling density of wi = (wx, wy, wz) given s.wo, for wi.z > 0 < wo.z: the
+// operations of the scalar GGX + Lambert evaluation in their order (glm::normalize is
+// v · (1 / √(v·v)) with the dot summed x, y, z), so bsdf_eval() and bsdf_eval_lanes() agree.
+template <class F>
+void bsdf_eval_core(const Bsdf& s, F wx, F wy, F wz, F (&f_cos)[3], F& pdf) {
+  const Vec3f wo = s.wo;
+  const float a2 = s.a2;
+  const F vx = wo.x + wx, vy = wo.y + wy, vz = wo.z + wz;
+  const F inv_len = 1.0f / sqrt_lanes(vx * vx + vy * vy + vz * vz);
+  const F hx = vx * inv_len, hy = vy * inv_len, hz = vz * inv_len;
+  const F vh = max0(wo.x * hx + wo.y * hy + wo.z * hz);
+  // Schlick's Fresnel rise (schlick()); GGX D = a2 / (π dd²); height-correlated Smith
+  // visibility V = G2 / (4 NL NV) = 0.5 / (NL · v_wo + NV · √(NL² (1 − a2) + a2)).
+  const F m = clamp01(1.0f - vh);
+  const F m2 = m * m;
+  const F rise = s.grazing * m2 * m2 * m;
+  const F dd = hz * hz * (a2 - 1.0f) + 1.0f;
+  const F d = a2 / (kPiF * dd * dd);
+  const F gl = wo.z * sqrt_lanes(wz * wz * (1.0f - a2) + a2);
+  const F v = 0.5f / (wz * s.v_wo + gl);
+  const F dv = d * v;
+  for (int c = 0; c < 3; ++c) {
+    const F f = s.f0[c] + (1.0f - s.f0[c]) * rise;
+    const F spec = f * dv;
+    const F diff = (1.0f - f) * s.diffuse[c] * kInvPiF;
+    f_cos[c] = (spec + diff) * wz;
+  }
+  const F pdf_spec = s.g1_wo * d / s.four_wo_z;
+  const F pdf_diff = wz / kPiF;
+  pdf = s.p_spec * pdf_spec + (1.0f - s.p_spec) * pdf_diff;
+}
+
 // f · cos and the sampling density (solid angle) of wi given s.wo (local, z = normal).
 void bsdf_eval(const Bsdf& s, Vec3f wi, Vec3f& f_cos, float& pdf) {
   f_cos = Vec3f(0.0f);
   pdf = 0.0f;
-  const Vec3f wo = s.wo;
-  if (wo.z <= 0.0f || wi.z <= 0.0f) return;
-  const Vec3f h = glm::normalize(wo + wi);
-  const float a2 = s.a2;
-  const float vh = std::max(glm::dot(wo, h), 0.0f);
-  const Vec3f f = schlick(s.f0, vh, s.grazing);
-  const float d = ggx_d(h.z, a2);
-  const Vec3f spec = f * (d * smith_v(wi.z, wo.z, s.v_wo, a2));
-  const Vec3f diff = (Vec3f(1.0f) - f) * s.diffuse * (1.0f / kPiF);
-  f_cos = (spec + diff) * wi.z;
-  const float pdf_spec = s.g1_wo * d / s.four_wo_z;
-  const float pdf_diff = wi.z / kPiF;
-  pdf = s.p_spec * pdf_spec + (1.0f - s.p_spec) * pdf_diff;
+  if (s.wo.z <= 0.0f || wi.z <= 0.0f) return;
+  float f[3];
+  bsdf_eval_core(s, wi.x, wi.y, wi.z, f, pdf);
+  f_cos = Vec3f(f[0], f[1], f[2]);
+}
+
+// bsdf_eval() of four directions at once (the lights' samples and the BSDF's own), bit for bit.
+void bsdf_eval_lanes(const Bsdf& s, const Vec3f (&wi)[4], Vec3f (&f_cos)[4], float (&pdf)[4]) {
+  const F4 wx{wi[0].x, wi[1].x, wi[2].x, wi[3].x};
+  const F4 wy{wi[0].y, wi[1].y, wi[2].y, wi[3].y};
+  const F4 wz{wi[0].z, wi[1].z, wi[2].z, wi[3].z};
+  F4 f[3], p;
+  bsdf_eval_core(s, wx, wy, wz, f, p);
+  for (int k = 0; k < 4; ++k) {
+    const bool zero = s.wo.z <= 0.0f || wi[k].z <= 0.0f;
+    f_cos[k] = zero ? Vec3f(0.0f) : Vec3f(f[0][k], f[1][k], f[2][k]);
+    pdf[k] = zero ? 0.0f : p[k];
+  }
 }
 
 // Samples wi; false if the sample is below the surface.
@@ -317,44 +371,56 @@ Vec3f trace(const PixelContext& c, Sampler& smp, Vec3f org, Vec3f dir, float tim
     auto mis = [last](float p_light, float p_bsdf) {
       return last ? 1.0f : power_heuristic(p_light, p_bsdf);
     };
+    // The vertex's draws, in their fixed order: sun, sky, one per rect light, then the BSDF
+    // sample's lobe, direction and Russian roulette. The rect lights read theirs from a copy of
+    // the sampler, so that the BSDF sample can be drawn before them.
+    const Vec2f u_sun = smp.next2();
+    const Vec2f u_env = smp.next2();
+    Sampler rect_smp = smp;
+    smp.skip(s.rect_lights.size());
+    const float u_lobe = smp.next1();
+    const Vec2f u_dir = smp.next2();
+    const float u_rr = smp.next1();
+    // The directions of the sun's and the sky's samples and of the BSDF's own (if a bounce
+    // follows), evaluated together: lanes 0, 1, 2 (z = 0 marks an unused lane).
+    Vec3f lanes_wi[4] = {};
+    Vec3f sun_wi(0.0f), wi(0.0f), wi_w(0.0f);
+    EnvSample es;
+    bool sun_ok = false, env_ok = false, bsdf_ok = false;
+    if (s.sun.on) {
+      sun_wi = sample_sun(s.sun, u_sun);
+      sun_ok = glm::dot(sun_wi, sp.ng) > 0.0f;
+      if (sun_ok) lanes_wi[0] = to_local(bsdf, sun_wi);
+    }
+    if (s.has_environment) {
+      es = s.environment.sample(u_env.x, u_env.y);
+      env_ok = es.pdf > 0.0f && glm::dot(es.direction, sp.ng) > 0.0f;
+      if (env_ok) lanes_wi[1] = to_local(bsdf, es.direction);
+    }
+    if (!last && bsdf_sample(bsdf, wo, u_lobe, u_dir, wi)) {
+      wi_w = to_world(bsdf, wi);
+      bsdf_ok = glm::dot(wi_w, sp.ng) > 0.0f;
+      if (bsdf_ok) lanes_wi[2] = wi;
+    }
+    Vec3f lanes_f[4] = {Vec3f(0.0f), Vec3f(0.0f), Vec3f(0.0f), Vec3f(0.0f)};
+    float lanes_pdf[4] = {};
+    if (sun_ok || env_ok || bsdf_ok) bsdf_eval_lanes(bsdf, lanes_wi, lanes_f, lanes_pdf);
     Vec3f direct(0.0f);
     // Next-event estimation: the sun.
-    {
-      const Vec2f u = smp.next2();
-      if (s.sun.on) {
-        const Vec3f wi_w = sample_sun(s.sun, u);
-        if (glm::dot(wi_w, sp.ng) > 0.0f) {
-          Vec3f f;
-          float pdf_b;
-          bsdf_eval(bsdf, to_local(bsdf, wi_w), f, pdf_b);
-          if (max3(f) > 0.0f) {
-            ++c.stats->shadow_rays;
-            if (!c.scene_api->occluded(p_off, wi_w, 0.0f, kInf, time))
-              direct += f * s.sun.radiance * (mis(s.sun.pdf, pdf_b) / s.sun.pdf);
-          }
-        }
-      }
+    if (sun_ok && max3(lanes_f[0]) > 0.0f) {
+      ++c.stats->shadow_rays;
+      if (!c.scene_api->occluded(p_off, sun_wi, 0.0f, kInf, time))
+        direct += lanes_f[0] * s.sun.radiance * (mis(s.sun.pdf, lanes_pdf[0]) / s.sun.pdf);
     }
     // The environment.
-    {
-      const Vec2f u = smp.next2();
-      if (s.has_environment) {
-        const EnvSample es = s.environment.sample(u.x, u.y);
-        if (es.pdf > 0.0f && glm::dot(es.direction, sp.ng) > 0.0f) {
-          Vec3f f;
-          float pdf_b;
-          bsdf_eval(bsdf, to_local(bsdf, es.direction), f, pdf_b);
-          if (max3(f) > 0.0f && max3(es.radiance) > 0.0f) {
-            ++c.stats->shadow_rays;
-            if (!c.scene_api->occluded(p_off, es.direction, 0.0f, kInf, time))
-              direct += f * es.radiance * (mis(es.pdf, pdf_b) / es.pdf);
-          }
-        }
-      }
+    if (env_ok && max3(lanes_f[1]) > 0.0f && max3(es.radiance) > 0.0f) {
+      ++c.stats->shadow_rays;
+      if (!c.scene_api->occluded(p_off, es.direction, 0.0f, kInf, time))
+        direct += lanes_f[1] * es.radiance * (mis(es.pdf, lanes_pdf[1]) / es.pdf);
     }
     // Rect lights, each sampled by area.
     for (const RectLight& l : s.rect_lights) {
-      const Vec2f u = smp.next2();
+      const Vec2f u = rect_smp.next2();
       const Vec3f q = l.corner + l.edge_u * u.x + l.edge_v * u.y;
       const Vec3f cr = glm::cross(l.edge_u, l.edge_v);
       const float area = glm::length(cr);
@@ -379,17 +445,9 @@ Vec3f trace(const PixelContext& c, Sampler& smp, Vec3f org, Vec3f dir, float tim
       add *= st.indirect_clamp / max3(add);
     radiance += add;
     // Continue the path.
-    const float u_lobe = smp.next1();
-    const Vec2f u_dir = smp.next2();
-    const float u_rr = smp.next1();
-    if (last) break;
-    Vec3f wi;
-    if (!bsdf_sample(bsdf, wo, u_lobe, u_dir, wi)) break;
-    const Vec3f wi_w = to_world(bsdf, wi);
-    if (glm::dot(wi_w, sp.ng) <= 0.0f) break;
-    Vec3f f;
-    float pdf_b;
-    bsdf_eval(bsdf, wi, f, pdf_b);
+    if (!bsdf_ok) break;  // the last vertex, or a sample below the surface
+    const Vec3f f = lanes_f[2];
+    const float pdf_b = lanes_pdf[2];
     if (!(pdf_b > 0.0f) || max3(f) <= 0.0f) break;
     beta *= f / pdf_b;
     if (depth >= 2) {

@@ -5,6 +5,7 @@
 // dimension pair ("padding"). Both keep every 2^k-sample prefix a (0, k, 2)-net in every pair.
 // A value depends only on (pixel seed, sample index, dimension), so pixels and samples can be
 // evaluated in any order on any thread.
+#include <cstddef>
 #include <cstdint>
 
 #include <farm/base/math.h>
@@ -93,6 +94,8 @@ class Sampler {
     return {to_unit(x), to_unit(y)};
   }
   float next1() { return next2().x; }
+  // Passes over n dimension pairs, as n calls of next2() would.
+  void skip(std::size_t n) { dim_ += n; }
 
  private:
   std::uint64_t seed_;

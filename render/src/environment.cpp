@@ -13,6 +13,7 @@
 #include <farm/base/result.h>
 
 #include "fast_math.h"
+#include "lanes.h"
 
 namespace farm::render {
 namespace {
@@ -67,8 +68,9 @@ int find_interval_guided(const float* cdf, int n, const std::uint32_t* guide, in
 }
 
 // Bilinear lookup at continuous pixel coordinates (texel centres at +0.5): wraps in x (the map
-// is periodic in azimuth) and clamps in y (the poles have no neighbour across).
-Vec3f bilinear(const std::vector<float>& rgb, int w, int h, float x_px, float y_px) {
+// is periodic in azimuth) and clamps in y (the poles have no neighbour across). A texel is four
+// floats (RGB and a zero), interpolated in four lanes with the scalar operations per channel.
+Vec3f bilinear(const std::vector<float>& rgbx, int w, int h, float x_px, float y_px) {
   const float fx = x_px - 0.5f, fy = y_px - 0.5f;
   // fx, fy are in [−0.5, w], [−0.5, h] (map_pixel clamps them).
   int x0 = fast::floor_int(fx), y0 = fast::floor_int(fy);
@@ -79,12 +81,12 @@ Vec3f bilinear(const std::vector<float>& rgb, int w, int h, float x_px, float y_
   const int y1 = std::clamp(y0 + 1, 0, h - 1);
   y0 = std::clamp(y0, 0, h - 1);
   auto texel = [&](int x, int y) {
-    const std::size_t i = (static_cast<std::size_t>(y) * w + x) * 3;
-    return Vec3f(rgb[i], rgb[i + 1], rgb[i + 2]);
+    return load4(&rgbx[(static_cast<std::size_t>(y) * w + x) * 4]);
   };
-  const Vec3f top = (1.0f - tx) * texel(x0, y0) + tx * texel(x1, y0);
-  const Vec3f bottom = (1.0f - tx) * texel(x0, y1) + tx * texel(x1, y1);
-  return (1.0f - ty) * top + ty * bottom;
+  const F4 top = (1.0f - tx) * texel(x0, y0) + tx * texel(x1, y0);
+  const F4 bottom = (1.0f - tx) * texel(x0, y1) + tx * texel(x1, y1);
+  const F4 v = (1.0f - ty) * top + ty * bottom;
+  return Vec3f(v[0], v[1], v[2]);
 }
 
 // Continuous pixel coordinates of a map-frame direction (the convention in environment.h).
@@ -158,7 +160,7 @@ Result<Environment> Environment::from_image(const Image& equirect, float scale, 
   env.rotation_cos_ = static_cast<float>(std::cos(rotation_rad));
   env.rotation_sin_ = static_cast<float>(std::sin(rotation_rad));
 
-  env.rgb_.resize(n * 3);
+  env.rgbx_.assign(n * 4, 0.0f);
   std::vector<double> lum(n);
   for (int y = 0; y < h; ++y) {
     for (int x = 0; x < w; ++x) {
@@ -173,9 +175,9 @@ Result<Environment> Environment::from_image(const Image& equirect, float scale, 
         if (!std::isfinite(scaled))
           return fail(ctx, fmt::format("texel ({}, {}) channel {} = {} overflows with scale {}", x,
                                        y, ch, value, scale));
-        env.rgb_[i * 3 + ch] = scaled;
+        env.rgbx_[i * 4 + ch] = scaled;
       }
-      lum[i] = luminance(env.rgb_[i * 3], env.rgb_[i * 3 + 1], env.rgb_[i * 3 + 2]);
+      lum[i] = luminance(env.rgbx_[i * 4], env.rgbx_[i * 4 + 1], env.rgbx_[i * 4 + 2]);
     }
   }
 
@@ -187,7 +189,7 @@ Result<Environment> Environment::from_image(const Image& equirect, float scale, 
     double row[3] = {0.0, 0.0, 0.0};
     for (int x = 0; x < w; ++x)
       for (int ch = 0; ch < 3; ++ch)
-        row[ch] += env.rgb_[(static_cast<std::size_t>(y) * w + x) * 3 + ch];
+        row[ch] += env.rgbx_[(static_cast<std::size_t>(y) * w + x) * 4 + ch];
     for (int ch = 0; ch < 3; ++ch) mean[ch] += g[y] * row[ch];
   }
   const double mean_norm = kPi / (2.0 * w * h);
@@ -262,7 +264,7 @@ Vec3f Environment::eval(Vec3f d) const {
                     rotation_sin_ * d.x + rotation_cos_ * d.z);
   float x_px = 0.0f, y_px = 0.0f;
   if (!map_pixel(d_map, width_, height_, x_px, y_px)) return Vec3f(0.0f);
-  return bilinear(rgb_, width_, height_, x_px, y_px);
+  return bilinear(rgbx_, width_, height_, x_px, y_px);
 }
 
 EnvSample Environment::sample(float u1, float u2) const {
@@ -300,7 +302,7 @@ EnvSample Environment::sample(float u1, float u2) const {
   s.direction = Vec3f(rotation_cos_ * d_map.x + rotation_sin_ * d_map.z, d_map.y,
                       -rotation_sin_ * d_map.x + rotation_cos_ * d_map.z);
   // The same bilinear value eval(direction) returns, without the round trip through atan2.
-  s.radiance = bilinear(rgb_, width_, height_, x_px, y_px);
+  s.radiance = bilinear(rgbx_, width_, height_, x_px, y_px);
   // The density of the sampled cell: equal to pdf(direction) except within rounding of a cell
   // edge. At the exact pole (sin θ = 0) the solid-angle density is unbounded; report 0 so the
   // caller discards that measure-zero sample.
@@ -343,7 +345,7 @@ Vec3f Environment::eval_pdf(Vec3f d, float& pdf_out) const {
     if (sin_theta > 0.0f)
       pdf_out = texel_pdf_[static_cast<std::size_t>(y) * width_ + x] * kInv2Pi2F / sin_theta;
   }
-  return bilinear(rgb_, width_, height_, x_px, y_px);
+  return bilinear(rgbx_, width_, height_, x_px, y_px);
 }
 
 Vec3f Environment::mean_radiance() const { return mean_; }

@@ -4,9 +4,6 @@
 #include <cmath>
 #include <limits>
 #include <optional>
-#if defined(__SSE__)
-#include <xmmintrin.h>
-#endif
 
 #include <fmt/format.h>
 #include <tbb/blocked_range.h>
@@ -16,6 +13,7 @@
 #include <farm/base/rng.h>
 
 #include "fast_math.h"
+#include "lanes.h"
 #include "sampler.h"
 #include "scene_impl.h"
 
@@ -140,19 +138,6 @@ void set_wo(Bsdf& s, Vec3f wo) {
   s.four_wo_z = 4.0f * wo.z;
 }
 
-// Four float lanes (a GCC/Clang vector extension: SSE on x86-64, NEON on arm64). IEEE +, −, ×,
-// ÷ and √ round a lane exactly as they round a lone float, so code written once for F = float and
-// F = F4 gives every lane the scalar result bit for bit (the build has -ffp-contract=off).
-using F4 = float __attribute__((vector_size(16)));
-
-F4 sqrt_lanes(F4 x) {
-#if defined(__SSE__)
-  return _mm_sqrt_ps(x);
-#else
-  return F4{std::sqrt(x[0]), std::sqrt(x[1]), std::sqrt(x[2]), std::sqrt(x[3])};
-#endif
-}
-float sqrt_lanes(float x) { return std::sqrt(x); }
 // std::max(x, 0) and std::clamp(x, 0, 1), lane-wise with the same NaN behaviour.
 template <class F>
 F max0(F x) {
@@ -166,7 +151,8 @@ F clamp01(F x) {
 
 constexpr float kInvPiF = 1.0f / kPiF;
 
-// f · cos and the sampling density of wi = (wx, wy, wz) given s.wo, for wi.z > 0 < wo.z: the
+// f · cos and the sampling density of wi = (wx, wy, wz) given s.wo, for wi.z > 0 < wo.z, for F =
+// float or F4 (lanes.h): the
 // operations of the scalar GGX + Lambert evaluation in their order (glm::normalize is
 // v · (1 / √(v·v)) with the dot summed x, y, z), so bsdf_eval() and bsdf_eval_lanes() agree.
 template <class F>

@@ -60,9 +60,9 @@ class Environment {
   Vec3f uniform_rgb_{0.0f};
   int width_ = 0, height_ = 0;
   float rotation_cos_ = 1.0f, rotation_sin_ = 0.0f;  ///< of rotation_deg about +Y
-  std::vector<float> rgb_;                           ///< width × height × 3
-  std::vector<float> row_cdf_;                       ///< height + 1
-  std::vector<float> col_cdf_;                       ///< height × (width + 1)
+  std::vector<float> rgbx_;     ///< width × height × 4: RGB and a zero (one 16-byte load a texel)
+  std::vector<float> row_cdf_;  ///< height + 1
+  std::vector<float> col_cdf_;  ///< height × (width + 1)
   std::vector<float> texel_pdf_;  ///< width × height, density per unit (u, v) area of each cell
   /// Guide tables of the CDFs (row_cells_ + 1, and height × (col_cells_ + 1) entries): the
   /// search range of a uniform in each of `cells` equal bins, so sample() searches a few

@@ -211,15 +211,12 @@ struct JointRecord {
   bool same_order = true;  // the rotation channels are in the joint's Euler order
 };
 
-class Parser {
+class Parser : TokenCursor {
  public:
-  Parser(std::string_view text, std::string_view source) : source_(source) {
-    tokens_ = tokenize(text, end_);
-  }
+  using TokenCursor::TokenCursor;
 
   Result<Clip> run() {
-    if (Status s = expect_word("HIERARCHY", "at the start of a BVH file"); !s.ok())
-      return s.error();
+    if (Status s = expect("HIERARCHY", "at the start of a BVH file"); !s.ok()) return s.error();
     const Token* root = next();
     if (root == nullptr) return error_at_end("expected ROOT, found the end of the file");
     if (root->text != "ROOT")
@@ -236,49 +233,6 @@ class Parser {
   }
 
  private:
-  [[nodiscard]] std::string where(const Token& t) const {
-    return fmt::format("{}:{}:{}", source_, t.line, t.column);
-  }
-  [[nodiscard]] Error error_at(const Token& t, std::string message) const {
-    return fail(where(t), std::move(message));
-  }
-  [[nodiscard]] Error error_at_end(std::string message) const {
-    return fail(where(end_), std::move(message));
-  }
-
-  const Token* next() { return pos_ < tokens_.size() ? &tokens_[pos_++] : nullptr; }
-  [[nodiscard]] const Token* peek() const {
-    return pos_ < tokens_.size() ? &tokens_[pos_] : nullptr;
-  }
-
-  Status expect_word(std::string_view word, std::string_view what) {
-    const Token* t = next();
-    if (t == nullptr)
-      return error_at_end(fmt::format("expected '{}' {}, found the end of the file", word, what));
-    if (t->text != word)
-      return error_at(*t, fmt::format("expected '{}' {}, found {}", word, what, quote(t->text)));
-    return Ok{};
-  }
-
-  Status read_number(std::string_view what, double& out) {
-    const Token* t = next();
-    if (t == nullptr)
-      return error_at_end(fmt::format("expected {}, found the end of the file", what));
-    if (!parse_double(t->text, out))
-      return error_at(*t,
-                      fmt::format("expected {} (a finite number), found {}", what, quote(t->text)));
-    return Ok{};
-  }
-
-  Status read_offset(Vec3& out, std::string_view owner) {
-    for (int c = 0; c < 3; ++c) {
-      if (Status s = read_number(fmt::format("the {} offset of {}", "xyz"[c], owner), out[c]);
-          !s.ok())
-        return s;
-    }
-    return Ok{};
-  }
-
   // Parses the rest of a ROOT/JOINT block whose keyword was just read.
   Status parse_joint(int parent, int depth) {
     const Token* name = next();
@@ -295,7 +249,7 @@ class Parser {
     rec.seen = true;
     rec.name = *name;
     const std::string owner = fmt::format("joint '{}'", name->text);
-    if (Status s = expect_word("{", fmt::format("after {}", owner)); !s.ok()) return s;
+    if (Status s = expect("{", fmt::format("after {}", owner)); !s.ok()) return s;
 
     for (;;) {
       const Token* t = next();
@@ -307,7 +261,7 @@ class Parser {
         if (rec.has_offset) return error_at(*t, fmt::format("second OFFSET in {}", owner));
         rec.has_offset = true;
         rec.offset_token = *t;
-        if (Status s = read_offset(rec.offset, owner); !s.ok()) return s;
+        if (Status s = offset(rec.offset, owner); !s.ok()) return s;
       } else if (t->text == "CHANNELS") {
         if (rec.has_channels) return error_at(*t, fmt::format("second CHANNELS in {}", owner));
         rec.has_channels = true;
@@ -424,16 +378,15 @@ class Parser {
   }
 
   Status parse_end_site(const std::string& owner) {
-    if (Status s = expect_word("Site", "after 'End'"); !s.ok()) return s;
+    if (Status s = expect("Site", "after 'End'"); !s.ok()) return s;
     // Some writers put a name after "End Site"; ours do not, but it is harmless.
     const Token* t = peek();
     if (t != nullptr && t->text != "{") next();
-    if (Status s = expect_word("{", fmt::format("after End Site of {}", owner)); !s.ok()) return s;
-    if (Status s = expect_word("OFFSET", fmt::format("in End Site of {}", owner)); !s.ok())
-      return s;
-    Vec3 offset;
-    if (Status s = read_offset(offset, fmt::format("the End Site of {}", owner)); !s.ok()) return s;
-    return expect_word("}", fmt::format("to close the End Site of {}", owner));
+    if (Status s = expect("{", fmt::format("after End Site of {}", owner)); !s.ok()) return s;
+    if (Status s = expect("OFFSET", fmt::format("in End Site of {}", owner)); !s.ok()) return s;
+    Vec3 site;
+    if (Status s = offset(site, fmt::format("the End Site of {}", owner)); !s.ok()) return s;
+    return expect("}", fmt::format("to close the End Site of {}", owner));
   }
 
   Status check_all_joints() {
@@ -489,8 +442,8 @@ class Parser {
   }
 
   Status parse_motion_header(Clip& clip) {
-    if (Status s = expect_word("MOTION", "after the hierarchy"); !s.ok()) return s;
-    if (Status s = expect_word("Frames:", "after MOTION"); !s.ok()) return s;
+    if (Status s = expect("MOTION", "after the hierarchy"); !s.ok()) return s;
+    if (Status s = expect("Frames:", "after MOTION"); !s.ok()) return s;
     const Token* n = next();
     if (n == nullptr) return error_at_end("expected the frame count, found the end of the file");
     if (!parse_int(n->text, clip.frames) || clip.frames < 0)
@@ -498,10 +451,10 @@ class Parser {
                                       "found {}",
                                       quote(n->text)));
     frames_token_ = *n;
-    if (Status s = expect_word("Frame", "after the frame count"); !s.ok()) return s;
-    if (Status s = expect_word("Time:", "after 'Frame'"); !s.ok()) return s;
+    if (Status s = expect("Frame", "after the frame count"); !s.ok()) return s;
+    if (Status s = expect("Time:", "after 'Frame'"); !s.ok()) return s;
     double frame_time = 0.0;
-    if (Status s = read_number("the frame time in seconds", frame_time); !s.ok()) return s;
+    if (Status s = number("the frame time in seconds", frame_time); !s.ok()) return s;
     const Token& ft = tokens_[pos_ - 1];
     if (!(frame_time > 0.0))
       return error_at(ft, fmt::format("the frame time must be > 0 s, found {}", frame_time));
@@ -653,10 +606,6 @@ class Parser {
     return Ok{};
   }
 
-  std::string_view source_;
-  std::vector<Token> tokens_;
-  Token end_;
-  std::size_t pos_ = 0;
   std::array<JointRecord, kJointCount> joints_{};
   int value_count_ = 0;  // numbers per frame line
   Token frames_token_;

@@ -62,12 +62,10 @@ Mat3 axis_rotation_deg(int axis, double deg) {
   return axis == 0 ? rotation_x(r) : axis == 1 ? rotation_y(r) : rotation_z(r);
 }
 
-class Reader {
+class Reader : TokenCursor {
  public:
   Reader(std::string_view text, std::string_view source, const BvhReadOptions& options)
-      : source_(source), options_(options) {
-    tokens_ = tokenize(text, end_);
-  }
+      : TokenCursor(text, source), options_(options) {}
 
   Result<BvhMotion> run() {
     BvhMotion m;
@@ -89,43 +87,6 @@ class Reader {
   }
 
  private:
-  [[nodiscard]] Error error_at(const Token& t, std::string message) const {
-    return fail(fmt::format("{}:{}:{}", source_, t.line, t.column), std::move(message));
-  }
-  [[nodiscard]] Error error_at_end(std::string message) const {
-    return error_at(end_, std::move(message));
-  }
-  const Token* next() { return pos_ < tokens_.size() ? &tokens_[pos_++] : nullptr; }
-  [[nodiscard]] const Token* peek() const {
-    return pos_ < tokens_.size() ? &tokens_[pos_] : nullptr;
-  }
-
-  Status expect(std::string_view word, std::string_view what) {
-    const Token* t = next();
-    if (t == nullptr)
-      return error_at_end(fmt::format("expected '{}' {}, found the end of the file", word, what));
-    if (t->text != word)
-      return error_at(*t, fmt::format("expected '{}' {}, found {}", word, what, quote(t->text)));
-    return Ok{};
-  }
-
-  Status number(std::string_view what, double& out) {
-    const Token* t = next();
-    if (t == nullptr)
-      return error_at_end(fmt::format("expected {}, found the end of the file", what));
-    if (!parse_double(t->text, out))
-      return error_at(*t,
-                      fmt::format("expected {} (a finite number), found {}", what, quote(t->text)));
-    return Ok{};
-  }
-
-  Status offset(Vec3& out, const std::string& owner) {
-    for (int c = 0; c < 3; ++c)
-      if (Status s = number(fmt::format("the {} offset of {}", "xyz"[c], owner), out[c]); !s.ok())
-        return s;
-    return Ok{};
-  }
-
   // A joint name: every token on the keyword's line (names with spaces exist in the wild).
   Status joint_name(const Token& keyword, std::string& out) {
     const Token* t = peek();
@@ -398,11 +359,7 @@ class Reader {
                             m.rest_height_units));
   }
 
-  std::string_view source_;
   BvhReadOptions options_;
-  std::vector<Token> tokens_;
-  Token end_;
-  std::size_t pos_ = 0;
 };
 
 }  // namespace

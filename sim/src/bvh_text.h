@@ -1,16 +1,20 @@
 #pragma once
 // The text layer shared by both BVH readers (bvh.cpp: our own 15-joint files; bvh_motion.cpp: any
 // hierarchy): whitespace tokens with their line and column, quoting for error messages, strict
-// number parsing, case-insensitive keywords.
+// number parsing, case-insensitive keywords, and the token cursor both parsers read through.
 #include <charconv>
 #include <cmath>
 #include <cstddef>
 #include <string>
 #include <string_view>
 #include <system_error>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
+
+#include <farm/base/math.h>
+#include <farm/base/result.h>
 
 namespace farm::sim::bvh_text_detail {
 
@@ -86,5 +90,63 @@ inline bool iequals(std::string_view a, std::string_view b) {
   }
   return true;
 }
+
+// A cursor over a file's tokens with the reads both parsers share; errors name
+// "source:line:column" of the offending token (or of the end of the file).
+class TokenCursor {
+ public:
+  TokenCursor(std::string_view text, std::string_view source) : source_(source) {
+    tokens_ = tokenize(text, end_);
+  }
+
+ protected:
+  [[nodiscard]] std::string where(const Token& t) const {
+    return fmt::format("{}:{}:{}", source_, t.line, t.column);
+  }
+  [[nodiscard]] Error error_at(const Token& t, std::string message) const {
+    return fail(where(t), std::move(message));
+  }
+  [[nodiscard]] Error error_at_end(std::string message) const {
+    return error_at(end_, std::move(message));
+  }
+
+  const Token* next() { return pos_ < tokens_.size() ? &tokens_[pos_++] : nullptr; }
+  [[nodiscard]] const Token* peek() const {
+    return pos_ < tokens_.size() ? &tokens_[pos_] : nullptr;
+  }
+
+  // The keyword `word`, exactly.
+  Status expect(std::string_view word, std::string_view what) {
+    const Token* t = next();
+    if (t == nullptr)
+      return error_at_end(fmt::format("expected '{}' {}, found the end of the file", word, what));
+    if (t->text != word)
+      return error_at(*t, fmt::format("expected '{}' {}, found {}", word, what, quote(t->text)));
+    return Ok{};
+  }
+
+  Status number(std::string_view what, double& out) {
+    const Token* t = next();
+    if (t == nullptr)
+      return error_at_end(fmt::format("expected {}, found the end of the file", what));
+    if (!parse_double(t->text, out))
+      return error_at(*t,
+                      fmt::format("expected {} (a finite number), found {}", what, quote(t->text)));
+    return Ok{};
+  }
+
+  // The three numbers after OFFSET.
+  Status offset(Vec3& out, std::string_view owner) {
+    for (int c = 0; c < 3; ++c)
+      if (Status s = number(fmt::format("the {} offset of {}", "xyz"[c], owner), out[c]); !s.ok())
+        return s;
+    return Ok{};
+  }
+
+  std::string_view source_;
+  std::vector<Token> tokens_;
+  Token end_;
+  std::size_t pos_ = 0;
+};
 
 }  // namespace farm::sim::bvh_text_detail

@@ -638,15 +638,15 @@ int main(int argc, char** argv) {
   motion->add_option("--action", m.action, "Action name (see `actionfarm actions`)");
   motion->add_option("--sequence", m.sequence,
                      "Comma-separated actions to concatenate, e.g. walk,run,jump");
-  motion->add_option("--seed", m.seed, "Seed of the mutation draws")->default_val(0);
-  motion->add_option("--fps", m.fps, "Frames per second")->default_val(30.0);
+  motion->add_option("--seed", m.seed, "Seed of the mutation draws")->capture_default_str();
+  motion->add_option("--fps", m.fps, "Frames per second")->capture_default_str();
   motion->add_option("--duration", m.duration_s, "Override the action's duration, seconds");
   motion->add_flag("--mutate", m.mutate, "Mutate the actions (paper §4) from --seed");
-  motion->add_option("--strength", m.strength, "Mutation strength in [0, 1]")->default_val(1.0);
+  motion->add_option("--strength", m.strength, "Mutation strength in [0, 1]")
+      ->capture_default_str();
   motion->add_option("--junction", m.junction, "Junction repair: transition or blend")
-      ->default_val("transition");
-  motion->add_option("--height", m.height_m, "Body height in metres")
-      ->default_val(sim::kReferenceHeightM);
+      ->capture_default_str();
+  motion->add_option("--height", m.height_m, "Body height in metres")->capture_default_str();
   motion->add_option("--db", m.db_path, "Action database file or directory (default: built in)");
   motion->add_option("--out", m.out, "Motion JSON to write");
   motion->add_option("--bvh", m.bvh, "Also write a BVH");
@@ -657,8 +657,7 @@ int main(int argc, char** argv) {
   motion->add_option("--insert", m.insert,
                      "Cut SOURCE:T_BEGIN:T_END from another action and paste it at T_TARGET "
                      "into --action (paper Table 2), e.g. wave:0.2:2.4@1.5");
-  motion->add_option("--out-dir", m.out_dir, "Directory of the default run")
-      ->default_val("actionfarm-out");
+  motion->add_option("--out-dir", m.out_dir, "Directory of the default run")->capture_default_str();
   mocap_cli::add_motion_options(*motion, m.mocap);
   mocap_cli::ImportArgs import_args;
   CLI::App* import_bvh = mocap_cli::add_import_bvh(app, import_args);
@@ -670,22 +669,25 @@ int main(int argc, char** argv) {
       "and projected 2D joints");
   cameras->add_option("--motion", ca.motion, "Motion JSON written by `actionfarm motion`");
   cameras->add_option("--action", ca.action, "Or simulate this vocabulary action");
-  cameras->add_option("--fps", ca.fps, "Frames per second with --action")->default_val(30.0);
+  cameras->add_option("--fps", ca.fps, "Frames per second with --action")->capture_default_str();
   cameras->add_option("--spec", ca.spec, "Camera spec JSON (default: 4 random cameras)");
-  cameras->add_option("--seed", ca.seed, "Override the spec's seed (0 keeps it)")->default_val(0);
+  cameras->add_option("--seed", ca.seed, "Override the spec's seed (0 keeps it)")
+      ->capture_default_str();
   cameras->add_option("--out", ca.out_dir, "Output directory")->required();
 
   HumanoidArgs ha;
   CLI::App* humanoid = app.add_subcommand(
       "make-humanoid", "Generate the parametric humanoid (rigged with the sim skeleton) as .glb");
-  humanoid->add_option("--height", ha.shape.height_m, "Stature, metres")->default_val(1.75);
-  humanoid->add_option("--girth", ha.shape.girth, "Radial scale (BMI-like)")->default_val(1.0);
+  humanoid->add_option("--height", ha.shape.height_m, "Stature, metres")->capture_default_str();
+  humanoid->add_option("--girth", ha.shape.girth, "Radial scale (BMI-like)")->capture_default_str();
   humanoid->add_option("--shoulder-width", ha.shape.shoulder_width, "Shoulder span scale")
-      ->default_val(1.0);
-  humanoid->add_option("--arm-length", ha.shape.arm_length, "Arm length scale")->default_val(1.0);
-  humanoid->add_option("--leg-length", ha.shape.leg_length, "Leg length scale")->default_val(1.0);
+      ->capture_default_str();
+  humanoid->add_option("--arm-length", ha.shape.arm_length, "Arm length scale")
+      ->capture_default_str();
+  humanoid->add_option("--leg-length", ha.shape.leg_length, "Leg length scale")
+      ->capture_default_str();
   humanoid->add_option("--voxel", ha.voxel_m, "Marching-cubes cell, metres (0: automatic)")
-      ->default_val(0.0);
+      ->capture_default_str();
   humanoid->add_option("--out", ha.out, "Output .glb")->required();
 
   PoseArgs pa;
@@ -694,7 +696,7 @@ int main(int argc, char** argv) {
       "Pose a rigged glTF humanoid with a motion: a static posed .glb of one frame, or an "
       "animated .glb of all frames");
   pose->add_option("--motion", pa.motion, "Motion JSON")->required();
-  pose->add_option("--frame", pa.frame, "Frame to pose")->default_val(0);
+  pose->add_option("--frame", pa.frame, "Frame to pose")->capture_default_str();
   pose->add_flag("--all-frames", pa.all_frames, "Write the whole motion as a glTF animation");
   pose->add_option("--model", pa.model, "Rigged .gltf/.glb (default: our humanoid)");
   pose->add_option("--map", pa.map, "Retarget map JSON (default: guessed from joint names)");
@@ -716,58 +718,61 @@ int main(int argc, char** argv) {
   render->add_option("--map", ra.map, "Retarget map JSON (default: guessed from joint names)");
   render->add_flag("--normalize-weights", ra.normalize_weights, "Renormalise skin weights");
   render->add_option("--camera", ra.camera, "OpenCV camera YAML/JSON (default: sampled)");
-  render->add_option("--camera-seed", ra.camera_seed, "Seed of the sampled camera")->default_val(1);
+  render->add_option("--camera-seed", ra.camera_seed, "Seed of the sampled camera")
+      ->capture_default_str();
   render->add_option("--width", width, "Image width (default 320, or the camera file's)");
   render->add_option("--height", height, "Image height (default 240, or the camera file's)");
-  render->add_option("--spp", ra.spp, "Samples per pixel")->default_val(16);
+  render->add_option("--spp", ra.spp, "Samples per pixel")->capture_default_str();
   render->add_option("--bounces", ra.bounces, "Indirect bounces (0 = direct light only)")
-      ->default_val(1);
-  render->add_option("--start", ra.first_frame, "First frame")->default_val(0);
+      ->capture_default_str();
+  render->add_option("--start", ra.first_frame, "First frame")->capture_default_str();
   render->add_option("--frames", ra.frame_count, "Number of frames (default: all)");
-  render->add_option("--step", ra.frame_step, "Render every n-th frame")->default_val(1);
-  render->add_option("--threads", ra.threads, "Threads (0: all cores)")->default_val(0);
-  render->add_option("--seed", ra.seed, "Pixel-sampling seed")->default_val(0);
+  render->add_option("--step", ra.frame_step, "Render every n-th frame")->capture_default_str();
+  render->add_option("--threads", ra.threads, "Threads (0: all cores)")->capture_default_str();
+  render->add_option("--seed", ra.seed, "Pixel-sampling seed")->capture_default_str();
   render->add_option("--sun-elevation", ra.sun_elevation_deg, "Sun elevation, degrees")
-      ->default_val(50.0);
+      ->capture_default_str();
   render->add_option("--sun-azimuth", ra.sun_azimuth_deg, "Sun azimuth from +Z toward +X, degrees")
-      ->default_val(30.0);
+      ->capture_default_str();
   render
       ->add_option("--sun", ra.sun_irradiance,
                    "Sun irradiance, W/m^2 (0: no sun; with --env-map only when given)")
-      ->default_val(2.0);
+      ->capture_default_str();
   render->add_option("--sun-angle", ra.sun_angle_deg, "Sun angular diameter, degrees")
-      ->default_val(2.0);
-  render->add_option("--turbidity", ra.turbidity, "Sky turbidity [1.7, 10]")->default_val(3.0);
-  render->add_option("--sky-intensity", ra.sky_intensity, "Sky radiance scale")->default_val(0.5);
+      ->capture_default_str();
+  render->add_option("--turbidity", ra.turbidity, "Sky turbidity [1.7, 10]")->capture_default_str();
+  render->add_option("--sky-intensity", ra.sky_intensity, "Sky radiance scale")
+      ->capture_default_str();
   render->add_option("--env-map", ra.env_map, "Equirectangular .exr/.hdr lighting (replaces sky)");
-  render->add_option("--env-strength", ra.env_strength, "Environment map scale")->default_val(1.0);
+  render->add_option("--env-strength", ra.env_strength, "Environment map scale")
+      ->capture_default_str();
   render->add_option("--env-rotation", ra.env_rotation_deg, "Environment rotation about +Y, deg")
-      ->default_val(0.0);
+      ->capture_default_str();
   render
       ->add_option("--background", ra.background,
                    "What camera rays see behind the body: sky, color:R,G,B, or a folder of "
                    "images (one picked by --seed)")
-      ->default_val("sky");
+      ->capture_default_str();
   render->add_flag("--no-ground", no_ground, "No ground plane");
   render->add_option("--ground-texture", ra.ground_texture, "Image tiled over the ground plane");
   render->add_option("--ground-tile", ra.ground_tile_m, "Ground texture tile size, metres")
-      ->default_val(2.0);
+      ->capture_default_str();
   render
       ->add_option("--body-colors-seed", ra.body_colors_seed,
                    "Random skin and clothing colours from this seed (0: the model's)")
-      ->default_val(0);
+      ->capture_default_str();
   render->add_option("--props", ra.props, "Random box props around the subject (seeded by --seed)")
-      ->default_val(0);
+      ->capture_default_str();
   render->add_flag("--motion-blur", ra.motion_blur, "Motion blur over the shutter interval");
   render->add_option("--shutter", ra.shutter, "Shutter, fraction of the frame interval")
-      ->default_val(0.5);
+      ->capture_default_str();
   render->add_option("--aperture", ra.aperture_m, "Thin-lens radius, metres (0: pinhole)")
-      ->default_val(0.0);
+      ->capture_default_str();
   render->add_option("--focus", ra.focus_m, "Focus distance, metres (0: the subject)")
-      ->default_val(0.0);
+      ->capture_default_str();
   render->add_option("--tonemap", ra.tonemap, "PNG tone mapping: filmic or standard")
-      ->default_val("filmic");
-  render->add_option("--exposure", ra.exposure_ev, "PNG exposure, EV")->default_val(0.0);
+      ->capture_default_str();
+  render->add_option("--exposure", ra.exposure_ev, "PNG exposure, EV")->capture_default_str();
   render->add_flag("--no-exr", no_exr, "Do not write EXR files");
   render->add_flag("--no-png", no_png, "Do not write PNG files");
   render->add_flag("--quiet", ra.quiet, "No per-frame log lines");
@@ -780,8 +785,8 @@ int main(int argc, char** argv) {
       "farm",
       "The main job: a corpus spec in, a labelled video dataset out (resumable, shardable)");
   farm->add_option("--spec", fa.spec, "Corpus spec JSON (default: the embedded default spec)");
-  farm->add_option("--out", fa.out_dir, "Dataset folder")->default_val("actionfarm-out");
-  farm->add_option("--threads", fa.threads, "Threads (0: all cores)")->default_val(0);
+  farm->add_option("--out", fa.out_dir, "Dataset folder")->capture_default_str();
+  farm->add_option("--threads", fa.threads, "Threads (0: all cores)")->capture_default_str();
   farm->add_option("--shard", shard, "i/N: render the clips with index = i mod N");
   farm->add_option("--only", only, "Render only this clip index (replay one clip)");
   farm->add_flag("--quiet", fa.quiet, "No progress output");
@@ -807,18 +812,18 @@ int main(int argc, char** argv) {
   slurm->add_option("--partition", sa.partition, "sbatch --partition");
   slurm->add_option("--time", sa.time, "sbatch --time per task (e.g. 02:00:00)");
   slurm->add_option("--cpus-per-task", sa.cpus_per_task, "sbatch --cpus-per-task (= --threads)")
-      ->default_val(2);
+      ->capture_default_str();
   slurm->add_option("--mem", sa.mem, "sbatch --mem per task (e.g. 4G)");
   slurm->add_option("--account", sa.account, "sbatch --account");
   slurm->add_option("--qos", sa.qos, "sbatch --qos");
   slurm
       ->add_option("--max-running", sa.array_parallel,
                    "At most this many array tasks at once (--array=...%K); 0: no limit")
-      ->default_val(0);
+      ->capture_default_str();
   slurm->add_flag("--submit", sa.submit, "Submit with sbatch and print the job ids");
   slurm->add_flag("--missing", sa.missing_only,
                   "Only the tasks whose shard has missing clips (after a failure or scancel)");
-  slurm->add_option("--sbatch", sa.sbatch, "The sbatch program")->default_val("sbatch");
+  slurm->add_option("--sbatch", sa.sbatch, "The sbatch program")->capture_default_str();
   slurm->add_option("--actionfarm", sa.actionfarm,
                     "The actionfarm binary the tasks run (default: this one)");
   std::string status_dir;
@@ -828,7 +833,7 @@ int main(int argc, char** argv) {
       "status", "Clips done / missing per shard of a dataset folder (exit 1 while incomplete)");
   status->add_option("dir", status_dir, "Dataset folder")->required();
   status->add_option("--shards", status_shards, "N (default: from slurm/jobs.json or manifests)")
-      ->default_val(0);
+      ->capture_default_str();
   status->add_flag("--json", status_json, "One JSON object instead of text");
   status->add_flag("--verify", status_verify, "Hash every finished clip's files (slow)");
 

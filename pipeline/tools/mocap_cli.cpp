@@ -102,15 +102,15 @@ std::string summary(const std::string& file, const Captured& c) {
 
 void add_capture_options(CLI::App& cmd, CaptureArgs& a) {
   cmd.add_option("--map", a.map, "BVH name map: cmu, daz, actionfarm or a map JSON file")
-      ->default_val("cmu");
+      ->capture_default_str();
   cmd.add_option("--scale", a.scale_m, "Metres per BVH unit (default: detected from the height)");
   cmd.add_option("--tpose", a.tpose, "Inserted T-pose first frame: auto, skip or keep")
-      ->default_val("auto");
+      ->capture_default_str();
   cmd.add_option("--cutoff", a.cutoff_hz, "Zero-phase low-pass cutoff for segmentation, Hz")
-      ->default_val(6.0);
+      ->capture_default_str();
   cmd.add_option("--dead-band", a.dead_band_deg,
                  "Smallest reversal that starts a new actionlet, degrees")
-      ->default_val(2.0);
+      ->capture_default_str();
 }
 
 bool valid_name(const std::string& s) {
@@ -198,7 +198,7 @@ void add_motion_options(CLI::App& motion, MotionArgs& a) {
       .add_option("--source", a.source,
                   "Where --action is looked up: authored (the vocabulary / --db) or captured "
                   "(--captured)")
-      ->default_val("authored");
+      ->capture_default_str();
   motion.add_option("--captured", a.captured,
                     fmt::format("Captured action database file or directory (default {}); its "
                                 "actionlets also join mutation",

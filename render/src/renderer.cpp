@@ -208,10 +208,17 @@ void bsdf_eval_lanes(const Bsdf& s, const Vec3f (&wi)[4], Vec3f (&f_cos)[4], flo
   }
 }
 
-// Samples wi; false if the sample is below the surface.
-bool bsdf_sample(const Bsdf& s, Vec3f wo, float u_lobe, Vec2f u, Vec3f& wi) {
+// Samples wi; false if the sample is below the surface. The lobe is chosen by u.x, which is then
+// rescaled to [0, 1) within the chosen lobe's share: each lobe's samples keep the 2D
+// stratification of the pixel's (u.x, u.y) net. (A separate lobe dimension would hand each lobe
+// a random subset of the net's points, and its directions would converge at the plain Monte
+// Carlo rate.)
+bool bsdf_sample(const Bsdf& s, Vec3f wo, Vec2f u, Vec3f& wi) {
   if (wo.z <= 0.0f) return false;
-  if (u_lobe < s.p_spec) {
+  const bool specular = u.x < s.p_spec;
+  u.x = specular ? u.x / s.p_spec : (u.x - s.p_spec) / (1.0f - s.p_spec);
+  u.x = std::min(u.x, 0x1.fffffep-1f);  // rounding can reach 1
+  if (specular) {
     // Visible-normal sampling (Heitz 2018).
     const float a = s.alpha;
     const Vec3f vh = glm::normalize(Vec3f(a * wo.x, a * wo.y, wo.z));
@@ -358,13 +365,12 @@ Vec3f trace(const PixelContext& c, Sampler& smp, Vec3f org, Vec3f dir, float tim
       return last ? 1.0f : power_heuristic(p_light, p_bsdf);
     };
     // The vertex's draws, in their fixed order: sun, sky, one per rect light, then the BSDF
-    // sample's lobe, direction and Russian roulette. The rect lights read theirs from a copy of
-    // the sampler, so that the BSDF sample can be drawn before them.
+    // sample (lobe and direction from one pair) and Russian roulette. The rect lights read theirs
+    // from a copy of the sampler, so that the BSDF sample can be drawn before them.
     const Vec2f u_sun = smp.next2();
     const Vec2f u_env = smp.next2();
     Sampler rect_smp = smp;
     smp.skip(s.rect_lights.size());
-    const float u_lobe = smp.next1();
     const Vec2f u_dir = smp.next2();
     const float u_rr = smp.next1();
     // The directions of the sun's and the sky's samples and of the BSDF's own (if a bounce
@@ -383,7 +389,7 @@ Vec3f trace(const PixelContext& c, Sampler& smp, Vec3f org, Vec3f dir, float tim
       env_ok = es.pdf > 0.0f && glm::dot(es.direction, sp.ng) > 0.0f;
       if (env_ok) lanes_wi[1] = to_local(bsdf, es.direction);
     }
-    if (!last && bsdf_sample(bsdf, wo, u_lobe, u_dir, wi)) {
+    if (!last && bsdf_sample(bsdf, wo, u_dir, wi)) {
       wi_w = to_world(bsdf, wi);
       bsdf_ok = glm::dot(wi_w, sp.ng) > 0.0f;
       if (bsdf_ok) lanes_wi[2] = wi;

@@ -1,6 +1,7 @@
 // The renderer against analytic answers: depth, normals and silhouettes of a sphere and a quad,
 // the furnace test, the sun's and a rect light's irradiance, flow, motion blur, depth of field,
-// lens distortion, determinism across thread counts, and the EXR written and read back.
+// lens distortion, determinism across thread counts, the EXR written and read back, and the
+// sampler's stratification and convergence rate.
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -526,6 +527,57 @@ TEST(Sampler, FirstSixteenSamplesStratifyEveryDimensionPair) {
       }
     }
   }
+}
+
+TEST(Sampler, GlossyShadingConvergesFasterThanMonteCarlo) {
+  // A half-metallic glossy sphere (both BSDF lobes sampled often) under a sky graded from the
+  // zenith to the horizon, one bounce. With every sampling decision drawn from the pixel's
+  // stratified pairs, the error falls much faster than Monte Carlo's 1/sqrt(N): measured 10.8×
+  // from 16 to 256 spp (sqrt(16) = 4 would be plain Monte Carlo). Choosing the BSDF lobe with a
+  // dimension of its own hands each lobe a random subset of the pixel's net, and the ratio drops
+  // to 4.9 (measured). The error of N spp is estimated from two renders with independent seeds.
+  Image sky(64, 32, 3);
+  for (int y = 0; y < 32; ++y)
+    for (int x = 0; x < 64; ++x) {
+      const float up = std::max(0.0f, 1.0f - (static_cast<float>(y) + 0.5f) / 16.0f);
+      for (int c = 0; c < 3; ++c) sky.pixels[sky.index(x, y, c)] = 0.1f + 1.5f * up * up;
+    }
+  Result<Environment> env = Environment::from_image(sky, 1.0f, 0.0f, "test sky");
+  ASSERT_TRUE(env.ok());
+  Scene scene = new_scene();
+  Material m;
+  m.base_color = Vec3f(0.6f);
+  m.metallic = 0.5f;
+  m.roughness = 0.35f;
+  add(scene, sphere(Vec3f(0, 0, 3), 0.9f), scene.add_material(m));
+  scene.set_environment(std::move(env).value());
+  ASSERT_TRUE(scene.commit().ok());
+  const camera::Camera cam = axis_camera(48, 48, 60);
+  auto error = [&](int spp) {
+    FrameBuffers a, b;
+    RenderSettings st;
+    st.samples_per_pixel = spp;
+    st.max_bounces = 1;
+    st.seed = 11;
+    EXPECT_TRUE(render(scene, cam, st, a).ok());
+    st.seed = 12;
+    EXPECT_TRUE(render(scene, cam, st, b).ok());
+    double sum = 0;
+    int n = 0;
+    for (int y = 0; y < 48; ++y)
+      for (int x = 0; x < 48; ++x) {
+        if (a.rgba.at(x, y, 3) < 0.999f || b.rgba.at(x, y, 3) < 0.999f) continue;
+        for (int c = 0; c < 3; ++c) {
+          const double d = a.rgba.at(x, y, c) - b.rgba.at(x, y, c);
+          sum += d * d;
+        }
+        ++n;
+      }
+    EXPECT_GT(n, 1000);
+    return std::sqrt(sum / (3.0 * n) / 2.0);
+  };
+  const double e16 = error(16), e256 = error(256);
+  EXPECT_GT(e16 / e256, 8.0) << "16 spp error " << e16 << ", 256 spp error " << e256;
 }
 
 }  // namespace

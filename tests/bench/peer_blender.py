@@ -6,6 +6,8 @@
 #       --env env.exr --ours-args ours_args.txt --out DIR [--spp N --bounces B --threads T
 #       --width W --height H --reps R --sun-elevation E --sun-azimuth A --sun-angle D --sun S
 #       --lighting env|sun]
+#   blender -b --factory-startup --python peer_blender.py -- quality (the run options)
+#       [--levels 4,16,64 --ref-spp 1024]   (speed at equal error; see cmd_quality)
 #
 # Conventions (see peer_results.md): glTF world (+Y up) -> Blender world (+Z up) is
 # (x, y, z) -> (x, -z, y), the glTF importer's conversion. OpenCV camera axes (x right, y down,
@@ -327,10 +329,12 @@ def blender_render(scene, path, probe):
                 cycles_clock_before_sampling=sync)
 
 
-def run_ours(args_file, out_dir, timeout, spp=None):
+def run_ours(args_file, out_dir, timeout, spp=None, seed=None):
     argv = [line.rstrip("\n") for line in open(args_file) if line.strip()]
     if spp is not None:
         argv[argv.index("--spp") + 1] = str(spp)
+    if seed is not None:
+        argv += ["--seed", str(seed)]
     argv += ["--out", out_dir]
     t0 = time.perf_counter()
     p = subprocess.run(argv, capture_output=True, text=True, timeout=timeout)
@@ -434,7 +438,8 @@ def compare(ours, theirs, sil, out_dir):
 
 # ------------------------------------------------------------------------------------------
 
-def cmd_run(a):
+def setup_scene(a):
+    """The posed body, camera, lighting and Cycles settings of `a`; returns (scene, camera, tmp)."""
     os.makedirs(a.out, exist_ok=True)
     tmp = os.path.join(a.out, "tmp")
     os.makedirs(tmp, exist_ok=True)
@@ -450,6 +455,11 @@ def cmd_run(a):
     if a.material == "matched":
         use_matched_materials()
     log("camera", json.dumps({k: (round(v, 6) if isinstance(v, float) else v) for k, v in cam.items()}))
+    return scene, cam, tmp
+
+
+def cmd_run(a):
+    scene, cam, tmp = setup_scene(a)
     probe = StatsProbe(os.path.join(tmp, "blender_stdout.txt"))
 
     t0 = time.perf_counter()
@@ -507,6 +517,91 @@ def cmd_run(a):
     with open(os.path.join(a.out, "report.txt"), "w") as f:
         f.write(format_report(summary))
     log("results ->", os.path.join(a.out, "results.json"))
+
+
+# ------------------------------------------------------------------------------------------
+# Equal quality: at equal spp the two renderers need not be equally noisy, so the speed ratio at
+# equal settings could hide a noisier image. Each renderer's error is measured against its own
+# converged reference (a high-spp render with another seed: the same seed would reuse the first
+# samples and hide the error), as a relative RMSE over the body's interior. Monte Carlo error²
+# falls as 1 / time, so error² × time is each renderer's cost of a given quality, and
+# (error² × time of Cycles) / (error² × time of ours) is how many times longer Cycles takes to
+# reach the error ours reaches (the speed ratio at equal quality).
+
+def rel_rmse(img, ref, mask):
+    d = (img[..., :3] - ref[..., :3])[mask]
+    return float(numpy.sqrt((d * d).mean()) / max(ref[..., :3][mask].mean(), 1e-12))
+
+
+def cmd_quality(a):
+    scene, cam, tmp = setup_scene(a)
+    probe = StatsProbe(os.path.join(tmp, "blender_stdout.txt"))
+    levels = [int(x) for x in a.levels.split(",")]
+    t0 = time.perf_counter()
+    blender_render(scene, os.path.join(a.out, "blender_warmup.exr"), probe)
+    # References (seed 1); ours first so its alpha gives the body mask.
+    ours_ref = run_ours(a.ours_args, os.path.join(a.out, "ours_ref"), a.timeout, a.ref_spp, 1)
+    scene.cycles.samples, scene.cycles.seed = a.ref_spp, 1
+    cyc_ref = blender_render(scene, os.path.join(a.out, "blender_ref.exr"), probe)
+    log(f"references at {a.ref_spp} spp: ours {ours_ref['frame']:.2f} s, Cycles {cyc_ref['wall']:.2f} s")
+    ref_o = load_rgba(ours_ref["exr"], tmp)
+    ref_c = load_rgba(os.path.join(a.out, "blender_ref.exr"), tmp)
+    body = ref_o[..., 3] > 0.999
+    frame = numpy.ones(body.shape, bool)
+    scene.cycles.seed = 0
+    rows = []
+    for spp in levels:
+        scene.cycles.samples = spp
+        t_o, t_c = [], []
+        for _ in range(a.reps):
+            o = run_ours(a.ours_args, os.path.join(a.out, f"ours_{spp}"), a.timeout, spp, 0)
+            b = blender_render(scene, os.path.join(a.out, f"blender_{spp}.exr"), probe)
+            t_o.append(o["frame"])
+            t_c.append(b["after_sync"] if b["after_sync"] is not None else b["wall"])
+        img_o = load_rgba(o["exr"], tmp)
+        img_c = load_rgba(os.path.join(a.out, f"blender_{spp}.exr"), tmp)
+        r = dict(spp=spp, ours_s=statistics.median(t_o), cycles_s=statistics.median(t_c))
+        for name, m in (("body", body), ("frame", frame)):
+            r[f"ours_err_{name}"] = rel_rmse(img_o, ref_o, m)
+            r[f"cycles_err_{name}"] = rel_rmse(img_c, ref_c, m)
+            r[f"equal_quality_ratio_{name}"] = (r[f"cycles_err_{name}"] ** 2 * r["cycles_s"]) / max(
+                r[f"ours_err_{name}"] ** 2 * r["ours_s"], 1e-30)
+        r["equal_spp_ratio"] = r["cycles_s"] / r["ours_s"]
+        rows.append(r)
+        log(f"{spp} spp: ours {r['ours_s']:.3f} s err {r['ours_err_body']:.4f}, Cycles "
+            f"{r['cycles_s']:.3f} s err {r['cycles_err_body']:.4f}, equal quality "
+            f"{r['equal_quality_ratio_body']:.2f}x")
+    summary = dict(settings=dict(bounces=a.bounces, threads=a.threads, width=a.width, height=a.height,
+                                 reps=a.reps, lighting=a.lighting, material=a.material,
+                                 map_resolution=a.map_resolution, ref_spp=a.ref_spp,
+                                 blender=bpy.app.version_string),
+                   camera=cam, body_pixels=int(body.sum()), rows=rows,
+                   loadavg_end=open("/proc/loadavg").read().split()[:3],
+                   elapsed=time.perf_counter() - t0)
+    with open(os.path.join(a.out, "quality.json"), "w") as f:
+        json.dump(summary, f, indent=2)
+    st = summary["settings"]
+    out = [f"{st['width']}x{st['height']}, {st['bounces']} bounce(s), {st['threads']} threads, "
+           f"lighting={st['lighting']}, material={st['material']}, Blender {st['blender']}; error = "
+           f"relative RMSE against each renderer's own {st['ref_spp']}-spp reference (seed 1), "
+           f"body interior ({summary['body_pixels']} px) and whole frame; times: ours frame, "
+           f"Cycles after sync, medians of {st['reps']}",
+           "",
+           "| spp | ours s | Cycles s | equal-spp ratio | ours error body | Cycles error body "
+           "| equal-quality ratio body | ours error frame | Cycles error frame "
+           "| equal-quality ratio frame |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['spp']} | {r['ours_s']:.3f} | {r['cycles_s']:.3f} | {r['equal_spp_ratio']:.2f}x "
+                   f"| {r['ours_err_body']:.4f} | {r['cycles_err_body']:.4f} "
+                   f"| **{r['equal_quality_ratio_body']:.2f}x** | {r['ours_err_frame']:.4f} "
+                   f"| {r['cycles_err_frame']:.4f} | {r['equal_quality_ratio_frame']:.2f}x |")
+    out += ["", "equal-quality ratio = (error² × time of Cycles) / (error² × time of ours): how many "
+            "times longer Cycles takes to reach the same relative error",
+            f"load average at the end: {' '.join(summary['loadavg_end'])} ({os.cpu_count()} cores)"]
+    with open(os.path.join(a.out, "quality.txt"), "w") as f:
+        f.write("\n".join(out) + "\n")
+    log("results ->", os.path.join(a.out, "quality.json"))
 
 
 def fmt(v, spec=".3f"):
@@ -578,7 +673,8 @@ def main():
     e.add_argument("out")
     e.add_argument("--width", type=int, default=256)
     e.add_argument("--height", type=int, default=128)
-    r = sub.add_parser("run")
+    common = argparse.ArgumentParser(add_help=False)
+    r = common
     r.add_argument("--glb", required=True)
     r.add_argument("--camera", required=True)
     r.add_argument("--env", required=True)
@@ -600,6 +696,10 @@ def main():
     r.add_argument("--timeout", type=float, default=120.0)
     r.add_argument("--material", choices=["principled", "matched"], default="principled")
     r.add_argument("--map-resolution", type=int, default=256, help="Cycles world importance map (0: automatic)")
+    sub.add_parser("run", parents=[common])
+    q = sub.add_parser("quality", parents=[common])
+    q.add_argument("--levels", default="4,16,64", help="spp of the measured images")
+    q.add_argument("--ref-spp", type=int, default=1024, help="spp of each renderer's reference")
     z = sub.add_parser("sun-azimuth")
     z.add_argument("camera")
     z.add_argument("--offset", type=float, default=45.0)
@@ -608,6 +708,8 @@ def main():
         write_env(a.out, a.width, a.height)
     elif a.cmd == "sun-azimuth":
         cmd_sun_azimuth(a.camera, a.offset)
+    elif a.cmd == "quality":
+        cmd_quality(a)
     else:
         cmd_run(a)
 

@@ -10,6 +10,8 @@
 #       default azimuth: 45 deg to the side of the camera, so the lit side is seen)
 #       [--zoom F]  (focal length × F about the principal point: the body fills more of the frame,
 #       so the timing weighs path tracing on the body, not background lookups)
+#       [--quality [LEVELS]]  (also the speed at equal quality: relative RMSE against each renderer's
+#       own 1024-spp reference at LEVELS spp, default 4,16,64; see peer_blender.py cmd_quality)
 #       [--cpus LIST]  (taskset CPU list for both renderers, e.g. 0 with --threads 1: on a VM whose
 #       vCPUs differ in speed, an unpinned 1-thread run lands on either and the pairs disagree)
 #
@@ -27,7 +29,7 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 spp=16 bounces=1 threads=2 width=320 height=240 reps=5 frame=20 camera=0 map_res=256
-bin="" out="$root/build/peer-blender" persistent="" checks=1 cpus="" zoom=1
+bin="" out="$root/build/peer-blender" persistent="" checks=1 cpus="" zoom=1 quality=""
 sun=3 sun_elev=40 sun_azim="" sun_angle=2 env_strength=1
 usage() { sed -n '2,/^set -euo/p' "$0" | sed '$d; s/^# \{0,1\}//'; exit "${1:-0}"; }
 while [[ $# -gt 0 ]]; do
@@ -51,6 +53,10 @@ while [[ $# -gt 0 ]]; do
     --no-checks) checks=0; shift ;;
     --cpus) cpus="$2"; shift 2 ;;
     --zoom) zoom="$2"; shift 2 ;;
+    --quality)
+      quality="4,16,64"
+      if [[ $# -gt 1 && "$2" =~ ^[0-9]+(,[0-9]+)*$ ]]; then quality="$2"; shift; fi
+      shift ;;
     -h|--help) usage 0 ;;
     *) echo "peer_blender.sh: unknown argument '$1'" >&2; usage 2 >&2 ;;
   esac
@@ -139,6 +145,15 @@ echo "== timing: $reps pairs, environment map lighting (ours, Cycles, ours, Cycl
 blender_run "$out/env_run.log" run "${common[@]}" --camera "$cam" --lighting env \
   --ours-args "$out/ours_env.txt" --out "$out/env" --reps "$reps" $persistent
 cat "$out/env/report.txt"
+
+if [[ -n "$quality" ]]; then
+  # --- equal quality: error against each renderer's own converged reference -----------------
+  echo
+  echo "== equal quality: $quality spp against 1024-spp references, 3 timed runs a level"
+  blender_run "$out/quality_run.log" quality "${common[@]}" --camera "$cam" --lighting env \
+    --ours-args "$out/ours_env.txt" --out "$out/quality" --reps 3 --levels "$quality" $persistent
+  cat "$out/quality/quality.txt"
+fi
 
 if [[ "$checks" == 1 ]]; then
   # --- sun-only lighting: sun direction / strength / angle conventions -----------------------

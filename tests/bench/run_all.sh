@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # Every figure of tests/bench/README.md in one run, written to a results folder with the machine
-# facts, and summarised as the README's tables. About 25 minutes on the 2-core machine (5 with
+# facts, and summarised as the README's tables. About 28 minutes on the 2-core machine (5 with
 # --quick).
 #
 #   tests/bench/run_all.sh [--out DIR] [--build DIR] [--quick] [--no-peer] [--no-farm]
 #
 #   --out DIR    results (default build/bench-results/<date>-<commit>): machine.txt, *.json
-#                (Google Benchmark), peer_*.txt (peer_blender.sh reports), farm_*.time,
+#                (Google Benchmark), peer_*.txt (peer_blender.sh reports; peer_quality_*.txt: the
+#                speed at equal quality, default framing and --zoom 3), farm_*.time,
 #                summary.md
 #   --build DIR  the build with the binaries (default build/release)
 #   --quick      one repetition, no peer comparison, no full-default farm
@@ -90,6 +91,17 @@ if [[ "$peer" == 1 ]]; then
     { echo "setting: ${setting:-(default)}"; cat "$out/peer_work/env/report.txt"; } >"$out/peer_$i.txt"
     i=$((i + 1))
   done
+  # Speed at equal quality (error against each renderer's own converged reference).
+  i=0
+  for setting in "" "--zoom 3"; do
+    echo "== peer_blender.sh $setting --quality 4,16,64,256"
+    # shellcheck disable=SC2086
+    "$here/peer_blender.sh" $setting --reps 1 --no-checks --quality 4,16,64,256 \
+      --bin "$build/actionfarm" --out "$out/peer_work" >"$out/peer_quality_$i.log" 2>&1
+    { echo "setting: ${setting:-(default)}"; cat "$out/peer_work/quality/quality.txt"; } \
+      >"$out/peer_quality_$i.txt"
+    i=$((i + 1))
+  done
   rm -rf "$out/peer_work"
 fi
 
@@ -154,7 +166,7 @@ for name in ("sim_bench", "skin_bench.t1", "skin_bench.t2", "render_bench.update
                           if c not in skip and isinstance(v, (int, float)))
         print(f"| `{k}` | {b['real_time']:.4g} {b['time_unit']} | {extra} |")
     print()
-peers = sorted(glob.glob(os.path.join(out, "peer_*.txt")))
+peers = sorted(glob.glob(os.path.join(out, "peer_[0-9]*.txt")))
 if peers:
     print("## Against Blender Cycles (peer_blender.sh)\n")
     print("| setting | ours frame s | Cycles after sync s | Cycles render() s | per-pair ratio (render(), after sync) |")
@@ -169,6 +181,10 @@ if peers:
             print(f"| {head} | {med.group(1)} | {med.group(3)} | {med.group(2)} | "
                   f"{ratio.group(1)}×, {ratio.group(2)}× |")
     print()
+for p in sorted(glob.glob(os.path.join(out, "peer_quality_*.txt"))):
+    lines = open(p).read().splitlines()
+    print(f"## Equal quality against Cycles — `{lines[0][len('setting: '):]}`\n")
+    print("\n".join(lines[1:]) + "\n")
 times = sorted(glob.glob(os.path.join(out, "farm_*.time")))
 if times:
     print("## The farm, embedded default (28 clips × 32 frames)\n")

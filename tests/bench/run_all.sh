@@ -14,9 +14,10 @@
 #   --no-peer    skip the Blender Cycles comparison (it installs blender if missing)
 #   --no-farm    skip the two full-default farm runs (1 thread pinned, 2 threads)
 #
-# One-thread benchmarks run pinned to CPU 0 (taskset): on the project's VM a one-thread process
-# on vCPU 1 is 25-30% slower than on vCPU 0, so unpinned runs jump between two levels. Run it on
-# an otherwise idle machine; machine.txt records the load average before and after.
+# One-thread benchmarks run pinned (taskset) to the vCPU that is faster at the start (measured:
+# machine.txt): on the project's VM one vCPU runs a one-thread process 25-35% slower than the
+# other (vCPU 1 on 2026-12-12, vCPU 0 on 2026-12-13), so unpinned runs jump between two levels.
+# Run it on an otherwise idle machine; machine.txt records the load average before and after.
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -58,6 +59,21 @@ reps=3
   echo "compiler: $(c++ --version | head -1)"
   echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 } >"$out/machine.txt"
+
+# The vCPU for one-thread runs: the faster one now. On the project's VM the two differ by 25-35%,
+# and which one is slow has changed between days, so it is measured, not assumed.
+fast_cpu=0 best=""
+for c in $(seq 0 $(($(nproc) - 1))); do
+  ms="$(taskset -c "$c" "$build/tests/bench/render_bench" --benchmark_min_time=1 \
+    --benchmark_filter='BM_RenderFrame/w:320/h:240/spp:1/bounces:0/threads:1/real_time$' \
+    --benchmark_format=json 2>/dev/null | python3 -c \
+    'import json, sys; print(json.load(sys.stdin)["benchmarks"][0]["real_time"])')"
+  echo "vcpu $c: 320x240 1-spp frame $ms ms" >>"$out/machine.txt"
+  if [[ -z "$best" ]] || python3 -c "import sys; sys.exit(0 if $ms < $best else 1)"; then
+    best="$ms" fast_cpu="$c"
+  fi
+done
+echo "one-thread runs pinned to vcpu $fast_cpu" >>"$out/machine.txt"
 cat "$out/machine.txt"
 
 gbench() {  # gbench NAME PIN FILTER  -> $out/NAME.json
@@ -71,19 +87,19 @@ gbench() {  # gbench NAME PIN FILTER  -> $out/NAME.json
     "${cmd[@]}" >"$out/$name.json" 2>"$out/$name.err"
   fi
 }
-gbench sim_bench 0 '.'
-gbench skin_bench.t1 0 '-threads:2'
+gbench sim_bench "$fast_cpu" '.'
+gbench skin_bench.t1 "$fast_cpu" '-threads:2'
 gbench skin_bench.t2 "" 'threads:2'
-gbench render_bench.t1 0 'threads:1/'
+gbench render_bench.t1 "$fast_cpu" 'threads:1/'
 gbench render_bench.t2 "" 'threads:2/'
-gbench render_bench.update 0 'BM_(SceneUpdate|RefitOnly|WriteExr)'
-gbench pipeline_bench.t1 0 '-threads:2'
+gbench render_bench.update "$fast_cpu" 'BM_(SceneUpdate|RefitOnly|WriteExr)'
+gbench pipeline_bench.t1 "$fast_cpu" '-threads:2'
 gbench pipeline_bench.t2 "" 'threads:2'
 
 if [[ "$peer" == 1 ]]; then
   i=0
   for setting in "" "--zoom 3" "--width 640 --height 480" "--spp 64 --bounces 2" \
-      "--threads 1 --cpus 0" "--spp 1 --bounces 0"; do
+      "--threads 1 --cpus $fast_cpu" "--spp 1 --bounces 0"; do
     echo "== peer_blender.sh $setting"
     # shellcheck disable=SC2086  # the setting is a list of words
     "$here/peer_blender.sh" $setting --reps 5 --no-checks --bin "$build/actionfarm" \
@@ -110,7 +126,7 @@ if [[ "$farm" == 1 ]]; then
     echo "== actionfarm farm (embedded default), $t thread(s)"
     rm -rf "$out/farm_$t"
     pin=()
-    [[ "$t" == 1 ]] && pin=(taskset -c 0)
+    [[ "$t" == 1 ]] && pin=(taskset -c "$fast_cpu")
     "${pin[@]}" /usr/bin/time -v "$build/actionfarm" farm --out "$out/farm_$t" --threads "$t" \
       --quiet >"$out/farm_$t.log" 2>"$out/farm_$t.time"
     (cd "$out/farm_$t" && find . -type f ! -name '*.log' | sort | xargs md5sum) >"$out/farm_$t.md5"

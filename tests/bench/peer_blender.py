@@ -564,8 +564,10 @@ def cmd_quality(a):
         for name, m in (("body", body), ("frame", frame)):
             r[f"ours_err_{name}"] = rel_rmse(img_o, ref_o, m)
             r[f"cycles_err_{name}"] = rel_rmse(img_c, ref_c, m)
-            r[f"equal_quality_ratio_{name}"] = (r[f"cycles_err_{name}"] ** 2 * r["cycles_s"]) / max(
-                r[f"ours_err_{name}"] ** 2 * r["ours_s"], 1e-30)
+            # Timing-free: how many times Cycles' variance is ours at equal spp.
+            r[f"variance_ratio_{name}"] = r[f"cycles_err_{name}"] ** 2 / max(r[f"ours_err_{name}"] ** 2,
+                                                                        1e-30)
+            r[f"equal_quality_ratio_{name}"] = r[f"variance_ratio_{name}"] * r["cycles_s"] / r["ours_s"]
         r["equal_spp_ratio"] = r["cycles_s"] / r["ours_s"]
         rows.append(r)
         log(f"{spp} spp: ours {r['ours_s']:.3f} s err {r['ours_err_body']:.4f}, Cycles "
@@ -588,16 +590,21 @@ def cmd_quality(a):
            f"Cycles after sync, medians of {st['reps']}",
            "",
            "| spp | ours s | Cycles s | equal-spp ratio | ours error body | Cycles error body "
-           "| equal-quality ratio body | ours error frame | Cycles error frame "
+           "| variance ratio body | equal-quality ratio body | ours error frame | Cycles error frame "
            "| equal-quality ratio frame |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         out.append(f"| {r['spp']} | {r['ours_s']:.3f} | {r['cycles_s']:.3f} | {r['equal_spp_ratio']:.2f}x "
                    f"| {r['ours_err_body']:.4f} | {r['cycles_err_body']:.4f} "
-                   f"| **{r['equal_quality_ratio_body']:.2f}x** | {r['ours_err_frame']:.4f} "
-                   f"| {r['cycles_err_frame']:.4f} | {r['equal_quality_ratio_frame']:.2f}x |")
-    out += ["", "equal-quality ratio = (error² × time of Cycles) / (error² × time of ours): how many "
-            "times longer Cycles takes to reach the same relative error",
+                   f"| {r['variance_ratio_body']:.2f} | **{r['equal_quality_ratio_body']:.2f}x** "
+                   f"| {r['ours_err_frame']:.4f} | {r['cycles_err_frame']:.4f} "
+                   f"| {r['equal_quality_ratio_frame']:.2f}x |")
+    out += ["", "variance ratio = (Cycles error / ours error)² at equal spp (no timing in it); "
+            "equal-quality ratio = variance ratio × equal-spp time ratio = (error² × time of Cycles) / "
+            "(error² × time of ours): how many times longer Cycles takes to reach the same relative "
+            "error. The times here are medians of 3 single renders per level; the timed pairs of "
+            "the main run are the steadier equal-spp ratio, and variance ratio × that ratio the "
+            "steadier equal-quality figure.",
             f"load average at the end: {' '.join(summary['loadavg_end'])} ({os.cpu_count()} cores)"]
     with open(os.path.join(a.out, "quality.txt"), "w") as f:
         f.write("\n".join(out) + "\n")

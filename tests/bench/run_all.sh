@@ -14,9 +14,10 @@
 #   --no-peer    skip the Blender Cycles comparison (it installs blender if missing)
 #   --no-farm    skip the two full-default farm runs (1 thread pinned, 2 threads)
 #
-# One-thread benchmarks run pinned (taskset) to the vCPU that is faster at the start (measured:
-# machine.txt): on the project's VM one vCPU runs a one-thread process 25-35% slower than the
-# other (vCPU 1 on 2026-12-12, vCPU 0 on 2026-12-13), so unpinned runs jump between two levels.
+# One-thread stages run pinned (taskset) to the vCPU measured faster just before each of them
+# (machine.txt logs it): on the project's VM one vCPU runs a one-thread process 25-35% slower than
+# the other (vCPU 1 on 2026-12-12, vCPU 0 at times on 2026-12-13, flipping within a run), so
+# unpinned runs jump between two levels.
 # Run it on an otherwise idle machine; machine.txt records the load average before and after.
 set -euo pipefail
 
@@ -60,20 +61,24 @@ reps=3
   echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 } >"$out/machine.txt"
 
-# The vCPU for one-thread runs: the faster one now. On the project's VM the two differ by 25-35%,
-# and which one is slow has changed between days, so it is measured, not assumed.
-fast_cpu=0 best=""
-for c in $(seq 0 $(($(nproc) - 1))); do
-  ms="$(taskset -c "$c" "$build/tests/bench/render_bench" --benchmark_min_time=1 \
-    --benchmark_filter='BM_RenderFrame/w:320/h:240/spp:1/bounces:0/threads:1/real_time$' \
-    --benchmark_format=json 2>/dev/null | python3 -c \
-    'import json, sys; print(json.load(sys.stdin)["benchmarks"][0]["real_time"])')"
-  echo "vcpu $c: 320x240 1-spp frame $ms ms" >>"$out/machine.txt"
-  if [[ -z "$best" ]] || python3 -c "import sys; sys.exit(0 if $ms < $best else 1)"; then
-    best="$ms" fast_cpu="$c"
-  fi
-done
-echo "one-thread runs pinned to vcpu $fast_cpu" >>"$out/machine.txt"
+# The vCPU for one-thread runs: the faster one at the time. On the project's VM the two differ by
+# 25-35%, and which one is slow has changed between days and within a run, so it is measured
+# before every one-thread stage (a 1 s render each), not assumed; machine.txt logs the picks.
+pick_cpu() {  # pick_cpu STAGE -> sets fast_cpu
+  local c ms best="" line=""
+  for c in $(seq 0 $(($(nproc) - 1))); do
+    ms="$(taskset -c "$c" "$build/tests/bench/render_bench" --benchmark_min_time=1 \
+      --benchmark_filter='BM_RenderFrame/w:320/h:240/spp:1/bounces:0/threads:1/real_time$' \
+      --benchmark_format=json 2>/dev/null | python3 -c \
+      'import json, sys; print(round(json.load(sys.stdin)["benchmarks"][0]["real_time"], 1))')"
+    line+=" vcpu $c $ms ms;"
+    if [[ -z "$best" ]] || python3 -c "import sys; sys.exit(0 if $ms < $best else 1)"; then
+      best="$ms" fast_cpu="$c"
+    fi
+  done
+  echo "$1: pinned to vcpu $fast_cpu (320x240 1-spp frame:$line)" >>"$out/machine.txt"
+}
+fast_cpu=0
 cat "$out/machine.txt"
 
 gbench() {  # gbench NAME PIN FILTER  -> $out/NAME.json
@@ -87,19 +92,28 @@ gbench() {  # gbench NAME PIN FILTER  -> $out/NAME.json
     "${cmd[@]}" >"$out/$name.json" 2>"$out/$name.err"
   fi
 }
+pick_cpu sim_bench
 gbench sim_bench "$fast_cpu" '.'
+pick_cpu skin_bench.t1
 gbench skin_bench.t1 "$fast_cpu" '-threads:2'
 gbench skin_bench.t2 "" 'threads:2'
+pick_cpu render_bench.t1
 gbench render_bench.t1 "$fast_cpu" 'threads:1/'
 gbench render_bench.t2 "" 'threads:2/'
+pick_cpu render_bench.update
 gbench render_bench.update "$fast_cpu" 'BM_(SceneUpdate|RefitOnly|WriteExr)'
+pick_cpu pipeline_bench.t1
 gbench pipeline_bench.t1 "$fast_cpu" '-threads:2'
 gbench pipeline_bench.t2 "" 'threads:2'
 
 if [[ "$peer" == 1 ]]; then
   i=0
   for setting in "" "--zoom 3" "--width 640 --height 480" "--spp 64 --bounces 2" \
-      "--threads 1 --cpus $fast_cpu" "--spp 1 --bounces 0"; do
+      "--threads 1 --cpus VCPU" "--spp 1 --bounces 0"; do
+    if [[ "$setting" == *VCPU* ]]; then
+      pick_cpu "peer $setting"
+      setting="${setting/VCPU/$fast_cpu}"
+    fi
     echo "== peer_blender.sh $setting"
     # shellcheck disable=SC2086  # the setting is a list of words
     "$here/peer_blender.sh" $setting --reps 5 --no-checks --bin "$build/actionfarm" \
@@ -126,7 +140,10 @@ if [[ "$farm" == 1 ]]; then
     echo "== actionfarm farm (embedded default), $t thread(s)"
     rm -rf "$out/farm_$t"
     pin=()
-    [[ "$t" == 1 ]] && pin=(taskset -c "$fast_cpu")
+    if [[ "$t" == 1 ]]; then
+      pick_cpu "farm, 1 thread"
+      pin=(taskset -c "$fast_cpu")
+    fi
     "${pin[@]}" /usr/bin/time -v "$build/actionfarm" farm --out "$out/farm_$t" --threads "$t" \
       --quiet >"$out/farm_$t.log" 2>"$out/farm_$t.time"
     (cd "$out/farm_$t" && find . -type f ! -name '*.log' | sort | xargs md5sum) >"$out/farm_$t.md5"

@@ -151,10 +151,10 @@ F clamp01(F x) {
 
 constexpr float kInvPiF = 1.0f / kPiF;
 
-// f · cos and the sampling density of wi = (wx, wy, wz) given s.wo, for wi.z > 0 < wo.z, for F =
-// float or F4 (lanes.h): the
-// operations of the scalar GGX + Lambert evaluation in their order (glm::normalize is
-// v · (1 / √(v·v)) with the dot summed x, y, z), so bsdf_eval() and bsdf_eval_lanes() agree.
+// f · cos and the sampling density of wi = (wx, wy, wz) given s.wo, for wi.z > 0 < wo.z, with
+// F = float or F4 (lanes.h): the operations of the scalar GGX + Lambert evaluation in their
+// order (glm::normalize is v · (1 / √(v·v)), the dot summed x, y, z), so bsdf_eval() and
+// bsdf_eval_lanes() agree bit for bit.
 template <class F>
 void bsdf_eval_core(const Bsdf& s, F wx, F wy, F wz, F (&f_cos)[3], F& pdf) {
   const Vec3f wo = s.wo;

@@ -101,11 +101,29 @@ Vec3f to_local(const Bsdf& s, Vec3f w) {
 }
 Vec3f to_world(const Bsdf& s, Vec3f l) { return s.t * l.x + s.b * l.y + s.n * l.z; }
 
-// Schlick's Fresnel; `grazing` scales the rise toward 1 (0 for a pure Lambertian).
+// std::max(x, 0) and std::clamp(x, 0, 1), lane-wise with the same NaN behaviour.
+template <class F>
+F max0(F x) {
+  return x < F{} ? F{} : x;
+}
+template <class F>
+F clamp01(F x) {
+  const F one = F{} + 1.0f;
+  return x < F{} ? F{} : (one < x ? one : x);
+}
+
+// Schlick's rise of the Fresnel term toward 1 at grazing, grazing · (1 − cos)⁵; `grazing` is 0
+// for a pure Lambertian. For F = float or F4 (lanes.h).
+template <class F>
+F schlick_rise(F cos_t, float grazing) {
+  const F m = clamp01(1.0f - cos_t);
+  const F m2 = m * m;
+  return grazing * m2 * m2 * m;
+}
+
+// Schlick's Fresnel.
 Vec3f schlick(Vec3f f0, float cos_t, float grazing) {
-  const float m = std::clamp(1.0f - cos_t, 0.0f, 1.0f);
-  const float m2 = m * m;
-  return f0 + (Vec3f(1.0f) - f0) * (grazing * m2 * m2 * m);
+  return f0 + (Vec3f(1.0f) - f0) * schlick_rise(cos_t, grazing);
 }
 
 float smith_g1(float nv, float a2) {
@@ -138,23 +156,11 @@ void set_wo(Bsdf& s, Vec3f wo) {
   s.four_wo_z = 4.0f * wo.z;
 }
 
-// std::max(x, 0) and std::clamp(x, 0, 1), lane-wise with the same NaN behaviour.
-template <class F>
-F max0(F x) {
-  return x < F{} ? F{} : x;
-}
-template <class F>
-F clamp01(F x) {
-  const F one = F{} + 1.0f;
-  return x < F{} ? F{} : (one < x ? one : x);
-}
-
 constexpr float kInvPiF = 1.0f / kPiF;
 
-// f · cos and the sampling density of wi = (wx, wy, wz) given s.wo, for wi.z > 0 < wo.z, with
-// F = float or F4 (lanes.h): the operations of the scalar GGX + Lambert evaluation in their
-// order (glm::normalize is v · (1 / √(v·v)), the dot summed x, y, z), so bsdf_eval() and
-// bsdf_eval_lanes() agree bit for bit.
+// f · cos and the sampling density of wi = (wx, wy, wz) given s.wo, for wi.z > 0 < wo.z: the one
+// GGX + Lambert evaluation, for F = float (bsdf_eval()) and F = F4 (bsdf_eval_lanes()); each lane
+// rounds as a lone float would, so the two agree bit for bit.
 template <class F>
 void bsdf_eval_core(const Bsdf& s, F wx, F wy, F wz, F (&f_cos)[3], F& pdf) {
   const Vec3f wo = s.wo;
@@ -163,11 +169,9 @@ void bsdf_eval_core(const Bsdf& s, F wx, F wy, F wz, F (&f_cos)[3], F& pdf) {
   const F inv_len = 1.0f / sqrt_lanes(vx * vx + vy * vy + vz * vz);
   const F hx = vx * inv_len, hy = vy * inv_len, hz = vz * inv_len;
   const F vh = max0(wo.x * hx + wo.y * hy + wo.z * hz);
-  // Schlick's Fresnel rise (schlick()); GGX D = a2 / (π dd²); height-correlated Smith
-  // visibility V = G2 / (4 NL NV) = 0.5 / (NL · v_wo + NV · √(NL² (1 − a2) + a2)).
-  const F m = clamp01(1.0f - vh);
-  const F m2 = m * m;
-  const F rise = s.grazing * m2 * m2 * m;
+  // Schlick's Fresnel; GGX D = a2 / (π dd²); height-correlated Smith visibility
+  // V = G2 / (4 NL NV) = 0.5 / (NL · v_wo + NV · √(NL² (1 − a2) + a2)).
+  const F rise = schlick_rise(vh, s.grazing);
   const F dd = hz * hz * (a2 - 1.0f) + 1.0f;
   const F d = a2 / (kPiF * dd * dd);
   const F gl = wo.z * sqrt_lanes(wz * wz * (1.0f - a2) + a2);

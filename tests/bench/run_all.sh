@@ -81,30 +81,27 @@ pick_cpu() {  # pick_cpu STAGE -> sets fast_cpu
 fast_cpu=0
 cat "$out/machine.txt"
 
-gbench() {  # gbench NAME PIN FILTER  -> $out/NAME.json
-  local name="$1" pin="$2" filter="$3" bin="$build/tests/bench/${1%%.*}"
+gbench() {  # gbench NAME pin|all FILTER  -> $out/NAME.json; pin: on the vCPU faster now
+  local name="$1" cpus="$2" filter="$3" bin="$build/tests/bench/${1%%.*}"
   local cmd=("$bin" "--benchmark_filter=$filter" "--benchmark_repetitions=$reps"
              --benchmark_report_aggregates_only=true --benchmark_format=json)
-  echo "== $name ($filter${pin:+, pinned to CPU $pin})"
-  if [[ -n "$pin" ]]; then
-    taskset -c "$pin" "${cmd[@]}" >"$out/$name.json" 2>"$out/$name.err"
-  else
-    "${cmd[@]}" >"$out/$name.json" 2>"$out/$name.err"
+  local note=""
+  if [[ "$cpus" == pin ]]; then
+    pick_cpu "$name"
+    cmd=(taskset -c "$fast_cpu" "${cmd[@]}")
+    note=", pinned to CPU $fast_cpu"
   fi
+  echo "== $name ($filter$note)"
+  "${cmd[@]}" >"$out/$name.json" 2>"$out/$name.err"
 }
-pick_cpu sim_bench
-gbench sim_bench "$fast_cpu" '.'
-pick_cpu skin_bench.t1
-gbench skin_bench.t1 "$fast_cpu" '-threads:2'
-gbench skin_bench.t2 "" 'threads:2'
-pick_cpu render_bench.t1
-gbench render_bench.t1 "$fast_cpu" 'threads:1/'
-gbench render_bench.t2 "" 'threads:2/'
-pick_cpu render_bench.update
-gbench render_bench.update "$fast_cpu" 'BM_(SceneUpdate|RefitOnly|WriteExr)'
-pick_cpu pipeline_bench.t1
-gbench pipeline_bench.t1 "$fast_cpu" '-threads:2'
-gbench pipeline_bench.t2 "" 'threads:2'
+gbench sim_bench pin '.'
+gbench skin_bench.t1 pin '-threads:2'
+gbench skin_bench.t2 all 'threads:2'
+gbench render_bench.t1 pin 'threads:1/'
+gbench render_bench.t2 all 'threads:2/'
+gbench render_bench.update pin 'BM_(SceneUpdate|RefitOnly|WriteExr)'
+gbench pipeline_bench.t1 pin '-threads:2'
+gbench pipeline_bench.t2 all 'threads:2'
 
 if [[ "$peer" == 1 ]]; then
   i=0

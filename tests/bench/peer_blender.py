@@ -561,14 +561,14 @@ def cmd_quality(a):
         img_o = load_rgba(o["exr"], tmp)
         img_c = load_rgba(os.path.join(a.out, f"blender_{spp}.exr"), tmp)
         r = dict(spp=spp, ours_s=statistics.median(t_o), cycles_s=statistics.median(t_c))
+        r["equal_spp_ratio"] = r["cycles_s"] / r["ours_s"]
         for name, m in (("body", body), ("frame", frame)):
             r[f"ours_err_{name}"] = rel_rmse(img_o, ref_o, m)
             r[f"cycles_err_{name}"] = rel_rmse(img_c, ref_c, m)
             # Timing-free: how many times Cycles' variance is ours at equal spp.
             r[f"variance_ratio_{name}"] = r[f"cycles_err_{name}"] ** 2 / max(r[f"ours_err_{name}"] ** 2,
                                                                         1e-30)
-            r[f"equal_quality_ratio_{name}"] = r[f"variance_ratio_{name}"] * r["cycles_s"] / r["ours_s"]
-        r["equal_spp_ratio"] = r["cycles_s"] / r["ours_s"]
+            r[f"equal_quality_ratio_{name}"] = r[f"variance_ratio_{name}"] * r["equal_spp_ratio"]
         rows.append(r)
         log(f"{spp} spp: ours {r['ours_s']:.3f} s err {r['ours_err_body']:.4f}, Cycles "
             f"{r['cycles_s']:.3f} s err {r['cycles_err_body']:.4f}, equal quality "

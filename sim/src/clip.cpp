@@ -278,6 +278,11 @@ Result<Clip> read_motion_json(const std::filesystem::path& path) {
     c.height_m = j.at("body_height_m").get<double>();
     c.seed = j.at("seed").get<std::uint64_t>();
     c.mutated = j.at("mutated").get<bool>();
+    if (!(c.fps > 0.0) || !std::isfinite(c.fps))
+      return fail(src + ": fps", fmt::format("{} must be > 0", c.fps));
+    if (c.frames < 1) return fail(src + ": frames", fmt::format("{} must be ≥ 1", c.frames));
+    if (!(c.height_m > 0.0) || !std::isfinite(c.height_m))
+      return fail(src + ": body_height_m", fmt::format("{} must be > 0", c.height_m));
     const json& names = j.at("dof_names");
     if (names.size() != kDofCount) return fail(src + ": dof_names", "expected 22 names");
     for (int d = 0; d < kDofCount; ++d)
@@ -292,16 +297,30 @@ Result<Clip> read_motion_json(const std::filesystem::path& path) {
     for (int k = 0; k < c.frames; ++k) {
       if (angles[k].size() != kDofCount)
         return fail(fmt::format("{}: angles_deg[{}]", src, k), "expected 22 angles");
-      for (int d = 0; d < kDofCount; ++d) c.angles_deg.push_back(angles[k][d].get<double>());
+      for (int d = 0; d < kDofCount; ++d) {
+        // Every clip we write is clamped into the DOFs' ranges (compile(), retarget()).
+        const double v = angles[k][d].get<double>();
+        const DofInfo& info = dofs()[d];
+        if (!(v >= info.min_deg - 1e-9 && v <= info.max_deg + 1e-9))
+          return fail(fmt::format("{}: angles_deg[{}][{}] ({})", src, k, d, info.name),
+                      fmt::format("{} is outside [{}, {}]", v, info.min_deg, info.max_deg));
+        c.angles_deg.push_back(v);
+      }
       RootState r;
       r.position_m = Vec3(root[k].at(0).get<double>(), root[k].at(1).get<double>(),
                           root[k].at(2).get<double>());
       r.yaw_deg = root[k].at(3).get<double>();
       c.root.push_back(r);
     }
-    for (const json& l : j.at("labels"))
-      c.labels.push_back({l.at("action").get<std::string>(), l.at("begin_frame").get<int>(),
-                          l.at("end_frame").get<int>()});
+    for (const json& l : j.at("labels")) {
+      FrameLabel fl{l.at("action").get<std::string>(), l.at("begin_frame").get<int>(),
+                    l.at("end_frame").get<int>()};
+      if (fl.begin_frame < 0 || fl.end_frame <= fl.begin_frame || fl.end_frame > c.frames)
+        return fail(fmt::format("{}: labels[{}]", src, c.labels.size()),
+                    fmt::format("frames [{}, {}) are not a span of [0, {})", fl.begin_frame,
+                                fl.end_frame, c.frames));
+      c.labels.push_back(std::move(fl));
+    }
     for (const json& s : j.at("segments")) {
       SegmentRecord r;
       r.channel = s.at("dof").get<std::string>();

@@ -380,6 +380,8 @@ Result<Database> parse_database(std::string_view text, std::string_view source) 
       (void)again;
     } catch (const json::parse_error& e) {
       return fail(src, fmt::format("malformed JSON at byte {}: {}", e.byte, e.what()));
+    } catch (const json::exception& e) {  // a number out of range: out_of_range.406
+      return fail(src, fmt::format("malformed JSON: {}", e.what()));
     }
     return fail(src, "malformed JSON");
   }

@@ -168,6 +168,24 @@ printf '{"format": "actionfarm.actions", "version": 1, "actions": [{"name": "a",
 expect_error 2 "actions[0].duration_s: duration -2 s" motion --action a --db "$work/bad_d.json" --out "$work/x.json"
 printf '{"format": "actionfarm.actions", "version": 1, "actions": [' >"$work/trunc.json"
 expect_error 2 "trunc.json: malformed JSON" actions --db "$work/trunc.json"
+printf '{"format": "actionfarm.actions", "version": 1e999}' >"$work/overflow.json"
+expect_error 2 "overflow.json: malformed JSON: [json.exception.out_of_range.406] number overflow parsing '1e999'" \
+  actions --db "$work/overflow.json"
+# A motion JSON edited by hand: the file, the field and the value (python3 rewrites one field).
+bad_motion() {  # bad_motion NAME PYTHON-STATEMENT-ON-j
+  python3 -c "import json, sys; j = json.load(open(sys.argv[1])); $2; json.dump(j, open(sys.argv[2], 'w'))" \
+    "$work/kick.json" "$work/$1.json"
+}
+bad_motion m_fps "j['fps'] = 0"
+expect_error 2 "m_fps.json: fps: 0 must be > 0" render --motion "$work/m_fps.json" --out "$work/r"
+bad_motion m_h "j['body_height_m'] = -1.5"
+expect_error 2 "m_h.json: body_height_m: -1.5 must be > 0" pose --motion "$work/m_h.json" --frame 0 --out "$work/x.glb"
+bad_motion m_frames "j['frames'] = 0"
+expect_error 2 "m_frames.json: frames: 0 must be ≥ 1" cameras --motion "$work/m_frames.json" --out "$work/c"
+bad_motion m_angle "j['angles_deg'][2][3] = 400"
+expect_error 2 "m_angle.json: angles_deg[2][3] (l_shoulder.flexion): 400 is outside" render --motion "$work/m_angle.json" --out "$work/r"
+bad_motion m_label "j['labels'][0]['end_frame'] = 500"
+expect_error 2 "m_label.json: labels[0]: frames [0, 500) are not a span of [0, 27)" render --motion "$work/m_label.json" --out "$work/r"
 expect_error 2 "no_such.json" actions --db "$work/no_such.json"
 expect_error 2 "girth" make-humanoid --girth 3 --out "$work/x.glb"
 expect_error 2 "frame 99" pose --motion "$work/kick.json" --frame 99 --out "$work/x.glb"

@@ -28,6 +28,10 @@ void expect_error(const std::string& text, std::initializer_list<const char*> ne
 
 TEST(Database, RejectsMalformedInput) {
   expect_error("{not json", {"malformed JSON"});
+  // A number beyond double's range is a different exception in nlohmann::json (found by
+  // tests/fuzz/fuzz_database: it escaped and aborted the process).
+  expect_error(R"({"format": "actionfarm.actions", "version": 1e999})",
+               {"malformed JSON", "number overflow", "1e999"});
   expect_error(R"({"format": "x", "version": 1})", {"format", "\"x\""});
   expect_error(R"({"format": "actionfarm.actions", "version": 2})", {"version", "2"});
   expect_error(R"({"format": "actionfarm.actions", "version": 1, "colour": 3})",

@@ -10,6 +10,7 @@ option(FARM_WERROR "Treat warnings as errors" OFF)
 option(FARM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(FARM_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(FARM_BUILD_BENCH "Build the Google Benchmark binaries" ON)
+option(FARM_FUZZ "Build the libFuzzer targets (clang only; tests/fuzz/README.md)" OFF)
 
 # Warnings as an INTERFACE target every farm target links.
 add_library(farm_warnings INTERFACE)
@@ -27,6 +28,16 @@ if(FARM_SANITIZE)
   target_compile_options(farm_warnings INTERFACE -fsanitize=address,undefined
                                                  -fno-sanitize-recover=all -fno-omit-frame-pointer
                                                  -Wno-restrict)
+  target_link_options(farm_warnings INTERFACE -fsanitize=address,undefined)
+endif()
+if(FARM_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "FARM_FUZZ needs clang++ (libFuzzer): use the fuzz preset")
+  endif()
+  # Every library is instrumented for coverage and checked by ASan + UBSan; the fuzz targets
+  # alone link libFuzzer's main (tests/fuzz/CMakeLists.txt).
+  target_compile_options(farm_warnings INTERFACE -fsanitize=fuzzer-no-link,address,undefined
+                                                 -fno-sanitize-recover=all -fno-omit-frame-pointer)
   target_link_options(farm_warnings INTERFACE -fsanitize=address,undefined)
 endif()
 
@@ -49,4 +60,7 @@ endif()
 # Benchmarks are built by the normal build and run on demand (never by ctest).
 if(FARM_BUILD_BENCH)
   add_subdirectory(tests/bench)
+endif()
+if(FARM_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

@@ -58,9 +58,12 @@ add_custom_target(humanoid_glb ALL DEPENDS ${FARM_HUMANOID_GLB})
 # valijson's headers (std::regex for the schema's "pattern" keyword, string building) trip GCC 12
 # false positives: -Wrestrict at -O3 (GCC bug 105329) and, under ASan, -Wmaybe-uninitialized
 # inside std::function. Only this file includes valijson; the rest keep both warnings.
-if(FARM_SANITIZE)
-  set_source_files_properties(src/corpus.cpp PROPERTIES COMPILE_OPTIONS
-                              "-Wno-maybe-uninitialized;-Wno-restrict")
-else()
-  set_source_files_properties(src/corpus.cpp PROPERTIES COMPILE_OPTIONS -Wno-restrict)
+# (GCC's warnings: clang, used by the fuzz preset, has neither.)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  if(FARM_SANITIZE)
+    set_source_files_properties(src/corpus.cpp PROPERTIES COMPILE_OPTIONS
+                                "-Wno-maybe-uninitialized;-Wno-restrict")
+  else()
+    set_source_files_properties(src/corpus.cpp PROPERTIES COMPILE_OPTIONS -Wno-restrict)
+  endif()
 endif()

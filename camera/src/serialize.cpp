@@ -16,6 +16,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <farm/base/json.h>
 #include <farm/base/math.h>
 #include <farm/base/result.h>
 #include <farm/camera/camera.h>
@@ -451,8 +452,9 @@ class YamlReader {
 };
 
 Result<Fields> parse_json(std::string_view text, std::string_view source) {
-  const nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded()) return fail(std::string(source), "malformed JSON");
+  Result<nlohmann::json> parsed = farm::parse_json(text, source);
+  if (!parsed.ok()) return parsed.error();
+  const nlohmann::json& j = *parsed;
   if (!j.is_object()) return fail(std::string(source), "the top level must be a JSON object");
   Fields fields;
   for (const auto& item : j.items()) {

@@ -6,6 +6,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <farm/base/json.h>
+
 namespace farm::pipeline {
 namespace {
 
@@ -252,8 +254,9 @@ std::optional<Error> parse_sweep(const json& j, const std::string& ctx, CameraSp
 
 Result<camera::Distribution> parse_distribution(std::string_view text, std::string_view context) {
   const std::string ctx(context);
-  json j = json::parse(text.begin(), text.end(), nullptr, false);
-  if (j.is_discarded()) return fail(ctx, "malformed JSON");
+  Result<json> parsed = parse_json(text, ctx);
+  if (!parsed.ok()) return parsed.error();
+  const json& j = *parsed;
   Distribution d;
   if (auto e = distribution(j, ctx, d)) return *e;
   return d;
@@ -261,8 +264,9 @@ Result<camera::Distribution> parse_distribution(std::string_view text, std::stri
 
 Result<CameraSpec> parse_camera_spec(std::string_view text, std::string_view source) {
   std::string src(source);
-  json j = json::parse(text.begin(), text.end(), nullptr, false);
-  if (j.is_discarded()) return fail(src, "malformed JSON");
+  Result<json> parsed = parse_json(text, src);
+  if (!parsed.ok()) return parsed.error();
+  const json& j = *parsed;
   if (!j.is_object()) return fail(src, "expected a JSON object at the top level");
   CameraSpec spec;
   Keys k(j, src, ": ");

@@ -13,6 +13,7 @@
 #include <valijson/validation_results.hpp>
 #include <valijson/validator.hpp>
 
+#include <farm/base/json.h>
 #include <farm/base/rng.h>
 #include <farm/sim/database.h>
 
@@ -79,8 +80,9 @@ std::string sha256_hex(std::string_view bytes) {
 Result<CorpusSpec> parse_corpus_spec(std::string_view text, std::string_view source,
                                      const fs::path& base_dir) {
   const std::string src(source);
-  const json doc = json::parse(text.begin(), text.end(), nullptr, false);
-  if (doc.is_discarded()) return fail(src, "malformed JSON");
+  Result<json> parsed = parse_json(text, src);
+  if (!parsed.ok()) return parsed.error();
+  const json& doc = *parsed;
   // The schema first: every violation, with its JSON pointer.
   {
     const json schema_doc = json::parse(corpus_schema_text());

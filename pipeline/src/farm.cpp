@@ -21,6 +21,7 @@
 #include <nlohmann/json.hpp>
 
 #include <farm/base/io.h>
+#include <farm/base/json.h>
 #include <farm/base/rng.h>
 #include <farm/camera/sampling.h>
 #include <farm/pipeline/bridge.h>
@@ -75,9 +76,7 @@ std::string sha256_file(const fs::path& p) {
 Result<json> read_json(const fs::path& p) {
   Result<std::string> text = read_file(p);
   if (!text.ok()) return text.error();
-  json j = json::parse(*text, nullptr, false);
-  if (j.is_discarded()) return fail(p.string(), "malformed JSON");
-  return j;
+  return parse_json(*text, p.string());
 }
 
 Status write_json(const fs::path& p, const json& j) {

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include <farm/base/io.h>
+#include <farm/base/json.h>
 #include <farm/base/math.h>
 
 namespace farm::sim {
@@ -266,8 +267,10 @@ Result<Clip> read_motion_json(const std::filesystem::path& path) {
   Result<std::string> text = read_file(path);
   if (!text.ok()) return text.error();
   std::string src = path.string();
-  json j = json::parse(*text, nullptr, false);
-  if (j.is_discarded() || !j.is_object()) return fail(src, "malformed JSON");
+  Result<json> parsed = parse_json(*text, src);
+  if (!parsed.ok()) return parsed.error();
+  const json& j = *parsed;
+  if (!j.is_object()) return fail(src, "expected a JSON object at the top level");
   if (j.value("format", "") != "actionfarm.motion")
     return fail(src + ": format", "expected \"actionfarm.motion\"");
   Clip c;

@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <farm/base/json.h>
 #include <farm/base/math.h>
 
 namespace farm::sim {
@@ -372,19 +373,9 @@ std::vector<std::string> Database::action_names() const {
 
 Result<Database> parse_database(std::string_view text, std::string_view source) {
   std::string src(source);
-  json j = json::parse(text.begin(), text.end(), nullptr, false);
-  if (j.is_discarded()) {
-    // Re-parse with exceptions confined here to get the position of the syntax error.
-    try {
-      json again = json::parse(text.begin(), text.end());
-      (void)again;
-    } catch (const json::parse_error& e) {
-      return fail(src, fmt::format("malformed JSON at byte {}: {}", e.byte, e.what()));
-    } catch (const json::exception& e) {  // a number out of range: out_of_range.406
-      return fail(src, fmt::format("malformed JSON: {}", e.what()));
-    }
-    return fail(src, "malformed JSON");
-  }
+  Result<json> parsed = parse_json(text, src);
+  if (!parsed.ok()) return parsed.error();
+  json j = std::move(parsed).value();
   if (!j.is_object()) return fail(src, "expected a JSON object at the top level");
   ObjectReader r(j, src);
   std::string format;

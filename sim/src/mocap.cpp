@@ -16,6 +16,7 @@
 
 #include <farm/base/check.h>
 #include <farm/base/io.h>
+#include <farm/base/json.h>
 #include <farm/sim/mocap.h>
 
 namespace farm::sim {
@@ -200,8 +201,9 @@ bool is_below(const BvhMotion& m, int joint, int ancestor) {
 
 Result<BvhMap> parse_bvh_map(std::string_view json_text, std::string_view source) {
   const std::string src(source);
-  json j = json::parse(json_text.begin(), json_text.end(), nullptr, false);
-  if (j.is_discarded()) return fail(src, "malformed JSON");
+  Result<json> parsed = parse_json(json_text, src);
+  if (!parsed.ok()) return parsed.error();
+  const json& j = *parsed;
   try {
     Result<BvhMap> map = parse_map_json(j, src);
     if (map.ok()) map->name = std::filesystem::path(src).stem().string();

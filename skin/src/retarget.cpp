@@ -12,6 +12,7 @@
 
 #include <farm/base/check.h>
 #include <farm/base/io.h>
+#include <farm/base/json.h>
 
 namespace farm::skin {
 namespace {
@@ -954,8 +955,9 @@ Result<RetargetMap> load_map(const std::filesystem::path& path, const SkinnedMes
   if (Status st = skeleton.validate(); !st.ok()) return st.error();
   Result<std::string> text = read_file(path);
   if (!text.ok()) return text.error();
-  json j = json::parse(*text, nullptr, false);
-  if (j.is_discarded()) return fail(file, "malformed JSON");
+  Result<json> parsed = parse_json(*text, file);
+  if (!parsed.ok()) return parsed.error();
+  const json& j = *parsed;
   if (!j.is_object()) return fail(file, "expected a JSON object at the top level");
   for (auto it = j.begin(); it != j.end(); ++it)
     if (it.key() != "format" && it.key() != "version" && it.key() != "joints" &&

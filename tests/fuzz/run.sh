@@ -31,7 +31,8 @@ trap 'rm -rf "$seeds"' EXIT
 mkdir -p "$seeds"/{bvh,database,camera,spec,gltf,motion}
 cp assets/actions/*.json "$seeds/database/"
 cp assets/specs/default.json assets/mocap/*.json "$seeds/spec/"
-# A BVH export and the cameras of a short motion, from the release binary when it is built.
+# Files our own binary writes (release or test build): a BVH export, a motion JSON, two cameras
+# and the coarsest humanoid.
 af="$root/build/release/actionfarm"
 [[ -x "$af" ]] || af="$root/build/test/actionfarm"
 if [[ -x "$af" ]]; then
@@ -39,7 +40,8 @@ if [[ -x "$af" ]]; then
   "$af" motion --action wave --out "$t/m.json" --bvh "$seeds/bvh/wave.bvh" >/dev/null
   "$af" motion --action kick --fps 5 --out "$seeds/motion/kick.json" >/dev/null
   "$af" cameras --motion "$t/m.json" --out "$t/cams" >/dev/null
-  ls "$t/cams"/camera_*.yml | head -2 | while read -r f; do cp "$f" "$seeds/camera/"; done
+  cams=("$t/cams"/camera_*.yml)
+  cp "${cams[@]:0:2}" "$seeds/camera/"
   # The coarsest humanoid (≈ 80 kB), as .glb and as .gltf with a data-URI buffer.
   "$af" make-humanoid --voxel 0.05 --out "$seeds/gltf/humanoid.glb" >/dev/null
   python3 "$here/glb_to_gltf.py" "$seeds/gltf/humanoid.glb" "$seeds/gltf/humanoid.gltf"

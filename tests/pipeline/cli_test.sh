@@ -169,7 +169,7 @@ expect_error 2 "actions[0].duration_s: duration -2 s" motion --action a --db "$w
 printf '{"format": "actionfarm.actions", "version": 1, "actions": [' >"$work/trunc.json"
 expect_error 2 "trunc.json: malformed JSON" actions --db "$work/trunc.json"
 printf '{"format": "actionfarm.actions", "version": 1e999}' >"$work/overflow.json"
-expect_error 2 "overflow.json: malformed JSON: [json.exception.out_of_range.406] number overflow parsing '1e999'" \
+expect_error 2 "overflow.json: malformed JSON: number overflow parsing '1e999'" \
   actions --db "$work/overflow.json"
 # A motion JSON edited by hand: the file, the field and the value (python3 rewrites one field).
 bad_motion() {  # bad_motion NAME PYTHON-STATEMENT-ON-j

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <farm/base/io.h>
+#include <farm/base/json.h>
 #include <farm/sim/database.h>
 
 namespace farm::sim {
@@ -24,6 +25,28 @@ void expect_error(const std::string& text, std::initializer_list<const char*> ne
   EXPECT_EQ(msg.rfind("bad.json", 0), 0u) << msg;
   for (const char* n : needles)
     EXPECT_NE(msg.find(n), std::string::npos) << "'" << n << "' in: " << msg;
+}
+
+// Every JSON reader (databases, specs, maps, motions, cameras) parses through parse_json().
+TEST(Json, MalformedTextSaysWhereAndWhat) {
+  auto error_of = [](std::string_view text) {
+    Result<nlohmann::json> j = parse_json(text, "x.json");
+    return j.ok() ? std::string("(parsed)") : j.error().what();
+  };
+  EXPECT_EQ(error_of("{\n  \"a\": 1,\n  }"),
+            "x.json: malformed JSON: line 3, column 3: syntax error while parsing object key - "
+            "unexpected '}'; expected string literal");
+  EXPECT_EQ(error_of("[1, 2"),
+            "x.json: malformed JSON: line 1, column 6: syntax error while parsing array - "
+            "unexpected end of input; expected ']'");
+  EXPECT_EQ(error_of(R"({"seed": -1e400})"),
+            "x.json: malformed JSON: number overflow parsing '-1e400'");
+  // A control character in the offending token stays on the one line.
+  EXPECT_EQ(error_of("{\"a\": tru\ne}").find('\n'), std::string::npos)
+      << error_of("{\"a\": tru\ne}");
+  Result<nlohmann::json> ok = parse_json(R"({"a": [1, 2.5, "b"]})", "x.json");
+  ASSERT_TRUE(ok.ok());
+  EXPECT_EQ((*ok)["a"][1].get<double>(), 2.5);
 }
 
 TEST(Database, RejectsMalformedInput) {

@@ -303,10 +303,8 @@ Result<Clip> read_motion_json(const std::filesystem::path& path) {
       for (int d = 0; d < kDofCount; ++d) {
         // Every clip we write is clamped into the DOFs' ranges (compile(), retarget()).
         const double v = angles[k][d].get<double>();
-        const DofInfo& info = dofs()[d];
-        if (!(v >= info.min_deg - 1e-9 && v <= info.max_deg + 1e-9))
-          return fail(fmt::format("{}: angles_deg[{}][{}] ({})", src, k, d, info.name),
-                      fmt::format("{} is outside [{}, {}]", v, info.min_deg, info.max_deg));
+        if (auto e = check_dof_range(d, v, fmt::format("{}: angles_deg[{}][{}]", src, k, d), 1e-9))
+          return *e;
         c.angles_deg.push_back(v);
       }
       RootState r;

@@ -130,13 +130,9 @@ std::optional<Error> parse_segment(const json& j, const std::string& ctx, Segmen
 // extremes) against the DOF's range of motion.
 std::optional<Error> check_channel_limits(const ChannelDesc& ch, const std::string& ctx) {
   if (ch.channel >= kDofCount) return std::nullopt;
-  const DofInfo& info = dofs()[ch.channel];
   double v = ch.start;
-  auto bad = [&](double value, const std::string& where) -> std::optional<Error> {
-    if (value < info.min_deg - 1e-9 || value > info.max_deg + 1e-9)
-      return fail(where, fmt::format("{} = {:g} deg is outside its range [{:g}, {:g}] deg",
-                                     info.name, value, info.min_deg, info.max_deg));
-    return std::nullopt;
+  auto bad = [&](double value, const std::string& where) {
+    return check_dof_range(ch.channel, value, where, 1e-9);
   };
   FARM_TRY(bad(v, ctx + ".start"));
   for (std::size_t i = 0; i < ch.segments.size(); ++i) {
@@ -243,10 +239,7 @@ std::optional<Error> parse_action(const json& j, const std::string& ctx, ActionD
       if (d < 0) return fail(pctx, fmt::format("unknown DOF '{}'", it.key()));
       if (!it->is_number()) return fail(pctx, fmt::format("expected degrees, got {}", it->dump()));
       double v = it->get<double>();
-      const DofInfo& info = dofs()[d];
-      if (v < info.min_deg || v > info.max_deg)
-        return fail(pctx, fmt::format("{} = {:g} deg is outside its range [{:g}, {:g}] deg",
-                                      info.name, v, info.min_deg, info.max_deg));
+      if (auto e = check_dof_range(d, v, pctx)) return *e;
       out.pose[d] = v;
     }
   }

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 
+#include <fmt/format.h>
 #include <glm/gtc/matrix_transform.hpp>
 
 namespace farm::sim {
@@ -122,6 +123,14 @@ int find_dof(std::string_view name) {
   for (int d = 0; d < kDofCount; ++d)
     if (kDofs[d].name == name) return d;
   return -1;
+}
+
+std::optional<Error> check_dof_range(int dof, double deg, const std::string& context,
+                                     double slack_deg) {
+  const DofInfo& info = kDofs[dof];
+  if (deg >= info.min_deg - slack_deg && deg <= info.max_deg + slack_deg) return std::nullopt;
+  return fail(context, fmt::format("{} = {:g} deg is outside its range [{:g}, {:g}] deg", info.name,
+                                   deg, info.min_deg, info.max_deg));
 }
 
 int mirror_dof(int dof) {

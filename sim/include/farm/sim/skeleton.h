@@ -10,10 +10,13 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <span>
+#include <string>
 #include <string_view>
 
 #include <farm/base/math.h>
+#include <farm/base/result.h>
 
 namespace farm::sim {
 
@@ -62,6 +65,10 @@ std::span<const FootPoint, 5> end_sites();
 int find_joint(std::string_view name);
 /// DOF index by name, or -1.
 int find_dof(std::string_view name);
+/// An error at `context`, "<dof> = <deg> deg is outside its range [min, max] deg", when `deg` is
+/// outside DOF `dof`'s range of motion widened by `slack_deg` (or is NaN); nullopt inside it.
+std::optional<Error> check_dof_range(int dof, double deg, const std::string& context,
+                                     double slack_deg = 0.0);
 /// The mirrored DOF (l_* ↔ r_*), itself for the midline DOFs (vl5, skullbase).
 int mirror_dof(int dof);
 

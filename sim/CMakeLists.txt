@@ -34,6 +34,7 @@ add_library(farm_sim
   src/builtin.cpp
   src/clip.cpp
   src/mutation.cpp
+  src/variation.cpp
   src/bvh.cpp
   src/bvh_motion.cpp
   src/mocap.cpp

@@ -11,8 +11,9 @@
 namespace farm::sim {
 namespace {
 
-constexpr std::array<std::string_view, kRootChannelCount> kRootNames{"root.forward", "root.lateral",
-                                                                     "root.up", "root.yaw"};
+constexpr std::array<std::string_view, kRootChannelCount> kRootNames{
+    "root.forward", "root.lateral",   "root.up",      "root.yaw",
+    "root.tilt",    "root.obliquity", "root.rotation"};
 
 bool is_relative_root(int channel) {
   return channel == kDofCount + static_cast<int>(RootChannel::kForward) ||
@@ -28,6 +29,9 @@ void channel_limits(int c, double& lo, double& hi) {
   } else if (c == kDofCount + static_cast<int>(RootChannel::kUp)) {
     lo = 0.0;
     hi = 1e9;
+  } else if (c >= kDofCount + static_cast<int>(RootChannel::kTilt)) {
+    hi = kPelvisLimitsDeg[c - kDofCount - static_cast<int>(RootChannel::kTilt)];
+    lo = -hi;
   } else {
     lo = -1e18;
     hi = 1e18;
@@ -133,6 +137,11 @@ void blend_into(Channel& left, Channel& right, double t, double h) {
 
 std::string_view root_channel_name(int i) { return kRootNames[i]; }
 
+bool is_angle_channel(int channel) {
+  return channel < kDofCount || channel == kDofCount + static_cast<int>(RootChannel::kYaw) ||
+         channel >= kDofCount + static_cast<int>(RootChannel::kTilt);
+}
+
 int find_root_channel(std::string_view name) {
   for (int i = 0; i < kRootChannelCount; ++i)
     if (kRootNames[i] == name) return i;
@@ -176,6 +185,16 @@ Status check_limits(const Action& action, std::string_view context) {
     if (hi > info.max_deg + kEps)
       return fail(std::string(context), fmt::format("{} reaches {:.3f} deg, above its limit {} deg",
                                                     info.name, hi, info.max_deg));
+  }
+  for (int i = 0; i < 3; ++i) {
+    const int c = kDofCount + static_cast<int>(RootChannel::kTilt) + i;
+    double lo = 0, hi = 0;
+    action.channel(c).range(0.0, action.duration_s, lo, hi);
+    const double lim = kPelvisLimitsDeg[static_cast<std::size_t>(i)];
+    if (lo < -lim - 1e-9 || hi > lim + 1e-9)
+      return fail(std::string(context),
+                  fmt::format("{} reaches [{:.3f}, {:.3f}] deg, outside its limit ±{} deg",
+                              channel_name(c), lo, hi, lim));
   }
   return Ok{};
 }

@@ -16,6 +16,7 @@
 #include <farm/base/check.h>
 #include <farm/base/io.h>
 #include <farm/base/math.h>
+#include <farm/sim/action.h>
 #include <farm/sim/skeleton.h>
 
 #include "bvh_text.h"
@@ -538,16 +539,35 @@ class Parser : TokenCursor {
     const JointRecord& root = joints_[0];
     RootState r;
     for (int a = 0; a < 3; ++a) r.position_m[a] = value(root.position_slot[a]);
+    // Our own files list the root's rotations as Y X Z, the pelvis order (heading, tilt,
+    // obliquity); any other order can carry only the heading.
+    const std::array<int, 3>& rs = root.rotation_slot;
+    const bool pelvis_order =
+        rs[0] >= 0 && rs[1] >= 0 && rs[2] >= 0 && rs[1] < rs[0] && rs[0] < rs[2];
     for (int a : {0, 2}) {
       const int slot = root.rotation_slot[a];
-      if (std::abs(value(slot)) > kZeroChannelDeg)
+      if (!pelvis_order && std::abs(value(slot)) > kZeroChannelDeg)
         return error_at(
             value_token(slot),
-            fmt::format("frame {}: root '{}' {}rotation = {} deg; only the heading "
-                        "(Yrotation) is supported, the others must be 0",
+            fmt::format("frame {}: root '{}' {}rotation = {} deg; with root rotations in an order "
+                        "other than Y X Z only the heading (Yrotation) is supported, the others "
+                        "must be 0",
                         k, joints()[0].name, axis_letter(static_cast<Axis>(a)), value(slot)));
     }
     r.yaw_deg = value(root.rotation_slot[1]);
+    if (pelvis_order) {
+      r.tilt_deg = value(rs[0]);
+      r.obliquity_deg = value(rs[2]);
+      const std::array<double, 2> pel{r.tilt_deg, r.obliquity_deg};
+      for (int i = 0; i < 2; ++i)
+        if (!(std::abs(pel[i]) <= kPelvisLimitsDeg[i] + 1e-9))
+          return error_at(value_token(rs[i == 0 ? 0 : 2]),
+                          fmt::format("frame {}: root '{}' {} = {} deg is outside the pelvis "
+                                      "range ±{} deg",
+                                      k, joints()[0].name,
+                                      i == 0 ? "tilt (Xrotation)" : "obliquity (Zrotation)", pel[i],
+                                      kPelvisLimitsDeg[i]));
+    }
     clip.root.push_back(r);
 
     std::array<double, kDofCount> angles{};
@@ -643,9 +663,9 @@ std::string bvh_text(const Clip& clip) {
         put(r.position_m.x);
         put(r.position_m.y);
         put(r.position_m.z);
-        put(r.yaw_deg);
-        put(0.0);
-        put(0.0);
+        put(r.yaw_deg + r.rotation_deg);
+        put(r.tilt_deg);
+        put(r.obliquity_deg);
         continue;
       }
       for (int d : euler[j].dof) put(d < 0 ? 0.0 : dofs()[d].sign * a[d]);
@@ -676,7 +696,8 @@ Status write_bvh(const Clip& clip, const std::filesystem::path& path) {
   for (int k = 0; k < clip.frames; ++k) {
     const RootState& r = clip.root[k];
     if (!std::isfinite(r.position_m.x) || !std::isfinite(r.position_m.y) ||
-        !std::isfinite(r.position_m.z) || !std::isfinite(r.yaw_deg))
+        !std::isfinite(r.position_m.z) || !std::isfinite(r.yaw_deg) || !std::isfinite(r.tilt_deg) ||
+        !std::isfinite(r.obliquity_deg) || !std::isfinite(r.rotation_deg))
       return fail(where, fmt::format("clip '{}': frame {} root is not finite", clip.name, k));
   }
   return write_file_atomic(path, bvh_text(clip));

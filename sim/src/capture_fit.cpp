@@ -309,15 +309,22 @@ std::vector<CapturedSegment> segment_series(std::span<const double> x, double fp
       b = {static_cast<double>(n - 1), n - 1.0, n - 1.0, x[static_cast<std::size_t>(n - 1)]};
     }
     // Reversals by more than the dead band (hysteresis on the smoothed curve).
+    // Until the first direction is known, the lowest and highest values so far are the
+    // candidates: a dip of less than the dead band followed by a rise of more than it is a
+    // reversal at the bottom of the dip, not part of one long rise.
     std::vector<int> turns;
-    int dir = 0, cand = k;
+    int dir = 0, cand = k, lo = k, hi = k;
     for (int i = k + 1; i <= e; ++i) {
       const double v = s[static_cast<std::size_t>(i)];
       if (dir == 0) {
-        if (v - s[static_cast<std::size_t>(k)] >= opt.dead_band_deg) {
+        if (v < s[static_cast<std::size_t>(lo)]) lo = i;
+        if (v > s[static_cast<std::size_t>(hi)]) hi = i;
+        if (v - s[static_cast<std::size_t>(lo)] >= opt.dead_band_deg) {
+          if (lo != k) turns.push_back(lo);
           dir = 1;
           cand = i;
-        } else if (s[static_cast<std::size_t>(k)] - v >= opt.dead_band_deg) {
+        } else if (s[static_cast<std::size_t>(hi)] - v >= opt.dead_band_deg) {
+          if (hi != k) turns.push_back(hi);
           dir = -1;
           cand = i;
         }

@@ -31,13 +31,11 @@ std::string piece_shape(const Segment& s) {
 // Flight height below which the body is on the ground (the stance foot is held fixed).
 constexpr double kContactM = 1e-4;
 
-// Feet points with the root at the origin and heading yaw.
-void feet_at(std::span<const double, kDofCount> angles, double yaw_deg, double height_m,
+// Feet points with the root at the origin (its heading and pelvis angles as given).
+void feet_at(std::span<const double, kDofCount> angles, const RootState& root, double height_m,
              std::array<Vec3, 4>& feet) {
   std::array<Vec3, kJointCount> pos;
   std::array<Mat3, kJointCount> rot;
-  RootState root;
-  root.yaw_deg = yaw_deg;
   FkJob job{angles, root, height_m, pos, rot};
   job.run();
   job.foot_positions(feet);
@@ -84,6 +82,15 @@ Result<Clip> compile(const Action& action, const CompileOptions& opt) {
   auto root_eval = [&](RootChannel c, double t) {
     return action.root[static_cast<int>(c)].eval(t).value;
   };
+  // Heading and pelvis angles at t (position left at the origin).
+  auto orientation_at = [&](double t) {
+    RootState r;
+    r.yaw_deg = root_eval(RootChannel::kYaw, t);
+    r.tilt_deg = root_eval(RootChannel::kTilt, t);
+    r.obliquity_deg = root_eval(RootChannel::kObliquity, t);
+    r.rotation_deg = root_eval(RootChannel::kRotation, t);
+    return r;
+  };
 
   // One pass of the root solve, starting with ground velocity (vx0, vz0).
   auto solve = [&](double vx0, double vz0) {
@@ -92,7 +99,7 @@ Result<Clip> compile(const Action& action, const CompileOptions& opt) {
     double vx = vx0, vz = vz0;
     double prev_t = 0;
     pose_at(0.0, sub_angles);
-    feet_at(sub_angles, root_eval(RootChannel::kYaw, 0.0), opt.height_m, prev_feet);
+    feet_at(sub_angles, orientation_at(0.0), opt.height_m, prev_feet);
     double prev_fwd = root_eval(RootChannel::kForward, 0.0);
     double prev_lat = root_eval(RootChannel::kLateral, 0.0);
 
@@ -105,12 +112,13 @@ Result<Clip> compile(const Action& action, const CompileOptions& opt) {
         double t = i == substeps ? t_frame : t_start + (t_frame - t_start) * i / substeps;
         double dt = t - prev_t;
         pose_at(t, sub_angles);
-        double yaw = root_eval(RootChannel::kYaw, t);
+        const RootState orient = orientation_at(t);
+        double yaw = orient.yaw_deg;
         double fwd = root_eval(RootChannel::kForward, t);
         double lat = root_eval(RootChannel::kLateral, t);
         double up = root_eval(RootChannel::kUp, t);
         std::array<Vec3, 4> feet;
-        feet_at(sub_angles, yaw, opt.height_m, feet);
+        feet_at(sub_angles, orient, opt.height_m, feet);
         // Authored displacement along the heading (forward = +Z turned by yaw, lateral = +X).
         double yr = deg_to_rad(yaw);
         double dfwd = fwd - prev_fwd;
@@ -169,9 +177,10 @@ Result<Clip> compile(const Action& action, const CompileOptions& opt) {
         clip.rates_deg_s[k * kDofCount + d] = s.rate;
       }
       double up = std::max(0.0, root_eval(RootChannel::kUp, t_frame));
-      double lowest = lowest_foot_height_m(clip.angles(k), opt.height_m);
-      clip.root[k].position_m = Vec3(px, -lowest + up, pz);
-      clip.root[k].yaw_deg = root_eval(RootChannel::kYaw, t_frame);
+      RootState& root = clip.root[k];
+      root = orientation_at(t_frame);
+      double lowest = lowest_foot_height_m(clip.angles(k), opt.height_m, root);
+      root.position_m = Vec3(px, -lowest + up, pz);
     }
   };
   // The body's velocity at t = 0 is not known until it has walked a little: a first pass measures
@@ -216,6 +225,34 @@ Result<Clip> compile(const Action& action, const CompileOptions& opt) {
   return clip;
 }
 
+double contact_speed_p90(const Clip& clip) {
+  constexpr double kTouchM = 0.005;
+  std::vector<double> speeds;
+  std::array<Vec3, 4> prev{};
+  std::array<Vec3, kJointCount> pos;
+  std::array<Mat3, kJointCount> rot;
+  for (int k = 0; k < clip.frames; ++k) {
+    FkJob job{clip.angles(k), clip.root[static_cast<std::size_t>(k)], clip.height_m, pos, rot};
+    job.run();
+    std::array<Vec3, 4> feet;
+    job.foot_positions(feet);
+    for (int foot = 0; k > 0 && foot < 2; ++foot) {
+      double pivot = -1;
+      for (int i = 2 * foot; i < 2 * foot + 2; ++i)
+        if (feet[i].y < kTouchM && prev[i].y < kTouchM) {
+          const double v = std::hypot(feet[i].x - prev[i].x, feet[i].z - prev[i].z) * clip.fps;
+          pivot = pivot < 0 ? v : std::min(pivot, v);
+        }
+      if (pivot >= 0) speeds.push_back(pivot);
+    }
+    prev = feet;
+  }
+  if (speeds.empty()) return 0.0;
+  const std::size_t at = speeds.size() * 9 / 10;
+  std::nth_element(speeds.begin(), speeds.begin() + static_cast<std::ptrdiff_t>(at), speeds.end());
+  return speeds[at];
+}
+
 Status write_motion_json(const Clip& clip, const std::filesystem::path& path) {
   json j;
   j["format"] = "actionfarm.motion";
@@ -236,7 +273,8 @@ Status write_motion_json(const Clip& clip, const std::filesystem::path& path) {
     for (double a : clip.angles(k)) row.push_back(a);
     angles.push_back(std::move(row));
     const RootState& r = clip.root[k];
-    root.push_back({r.position_m.x, r.position_m.y, r.position_m.z, r.yaw_deg});
+    root.push_back({r.position_m.x, r.position_m.y, r.position_m.z, r.yaw_deg, r.tilt_deg,
+                    r.obliquity_deg, r.rotation_deg});
   }
   j["angles_deg"] = std::move(angles);
   j["root"] = std::move(root);
@@ -246,9 +284,9 @@ Status write_motion_json(const Clip& clip, const std::filesystem::path& path) {
            {"shape", s.shape}, {"unit", s.unit}, {"action", s.action}};
     if (s.kind != "blend") {
       o["T"] = s.T;
-      o[s.channel.rfind("root.", 0) == 0 && s.channel != "root.yaw" ? "amplitude_m"
-                                                                    : "amplitude_deg"] =
-          s.amplitude;
+      const bool metres =
+          s.channel == "root.forward" || s.channel == "root.lateral" || s.channel == "root.up";
+      o[metres ? "amplitude_m" : "amplitude_deg"] = s.amplitude;
       if (s.fraction_begin != 0.0 || s.fraction_end != 1.0)
         o["fraction"] = {s.fraction_begin, s.fraction_end};
     }
@@ -307,10 +345,25 @@ Result<Clip> read_motion_json(const std::filesystem::path& path) {
           return *e;
         c.angles_deg.push_back(v);
       }
+      // Version 1 files written before the pelvis channels have 4 values per frame.
+      if (root[k].size() != 4 && root[k].size() != 7)
+        return fail(fmt::format("{}: root[{}]", src, k),
+                    fmt::format("expected 4 or 7 values, found {}", root[k].size()));
       RootState r;
       r.position_m = Vec3(root[k].at(0).get<double>(), root[k].at(1).get<double>(),
                           root[k].at(2).get<double>());
       r.yaw_deg = root[k].at(3).get<double>();
+      if (root[k].size() == 7) {
+        r.tilt_deg = root[k].at(4).get<double>();
+        r.obliquity_deg = root[k].at(5).get<double>();
+        r.rotation_deg = root[k].at(6).get<double>();
+        const std::array<double, 3> pel{r.tilt_deg, r.obliquity_deg, r.rotation_deg};
+        for (int i = 0; i < 3; ++i)
+          if (!(std::abs(pel[i]) <= kPelvisLimitsDeg[i] + 1e-9))
+            return fail(fmt::format("{}: root[{}][{}]", src, k, 4 + i),
+                        fmt::format("{} = {} deg is outside its range ±{} deg",
+                                    channel_name(kDofCount + 4 + i), pel[i], kPelvisLimitsDeg[i]));
+      }
       c.root.push_back(r);
     }
     for (const json& l : j.at("labels")) {

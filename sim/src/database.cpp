@@ -94,9 +94,7 @@ int parse_channel_name(std::string_view name) {
   return r >= 0 ? kDofCount + r : -1;
 }
 
-std::string channel_units(int c) {
-  return (c < kDofCount || c == kDofCount + static_cast<int>(RootChannel::kYaw)) ? "deg" : "m";
-}
+std::string channel_units(int c) { return is_angle_channel(c) ? "deg" : "m"; }
 
 std::optional<Error> parse_segment(const json& j, const std::string& ctx, SegmentDesc& out) {
   if (!j.is_object()) return fail(ctx, fmt::format("expected an object, got {}", j.dump()));
@@ -129,10 +127,15 @@ std::optional<Error> parse_segment(const json& j, const std::string& ctx, Segmen
 // Checks the values a channel passes through (actionlets are monotone, so the boundaries are the
 // extremes) against the DOF's range of motion.
 std::optional<Error> check_channel_limits(const ChannelDesc& ch, const std::string& ctx) {
-  if (ch.channel >= kDofCount) return std::nullopt;
+  const int pelvis = ch.channel - kDofCount - static_cast<int>(RootChannel::kTilt);
+  if (ch.channel >= kDofCount && pelvis < 0) return std::nullopt;
   double v = ch.start;
-  auto bad = [&](double value, const std::string& where) {
-    return check_dof_range(ch.channel, value, where, 1e-9);
+  auto bad = [&](double value, const std::string& where) -> std::optional<Error> {
+    if (pelvis < 0) return check_dof_range(ch.channel, value, where, 1e-9);
+    const double lim = kPelvisLimitsDeg[static_cast<std::size_t>(pelvis)];
+    if (std::abs(value) <= lim + 1e-9) return std::nullopt;
+    return fail(where, fmt::format("{} = {} deg is outside its range [{}, {}] deg",
+                                   channel_name(ch.channel), value, -lim, lim));
   };
   FARM_TRY(bad(v, ctx + ".start"));
   for (std::size_t i = 0; i < ch.segments.size(); ++i) {
@@ -467,7 +470,9 @@ Result<Action> build_action(const Database& db, const ActionDesc& desc) {
         if (c < kDofCount)
           c = mirror_dof(c);
         else if (c == kDofCount + static_cast<int>(RootChannel::kLateral) ||
-                 c == kDofCount + static_cast<int>(RootChannel::kYaw))
+                 c == kDofCount + static_cast<int>(RootChannel::kYaw) ||
+                 c == kDofCount + static_cast<int>(RootChannel::kObliquity) ||
+                 c == kDofCount + static_cast<int>(RootChannel::kRotation))
           sign = -1.0;
       }
       std::string cname(channel_name(c));

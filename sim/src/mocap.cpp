@@ -354,10 +354,24 @@ Result<Retargeted> retarget(const BvhMotion& motion, const BvhMap& map, std::str
       const double y = rad_to_deg(std::atan2(f.x, f.z));
       yaw_deg = k == 0 ? y : y + 360.0 * std::round((yaw_deg - y) / 360.0);
     }
-    std::array<Mat3, kJointCount> realized;
-    realized[0] = rotation_y(deg_to_rad(yaw_deg));
     RootState& root = clip.root[static_cast<std::size_t>(k)];
     root.yaw_deg = yaw_deg;
+    {
+      // The pelvis in the heading frame, Rx(tilt) · Rz(obliquity) (its rotation is the heading).
+      const Mat3 m = glm::transpose(rotation_y(deg_to_rad(yaw_deg))) * bone_world(0);
+      const Vec3 mz = m * Vec3(0, 0, 1);
+      const double tilt = rad_to_deg(std::atan2(-mz.y, mz.z));
+      const Mat3 n = glm::transpose(rotation_x(deg_to_rad(tilt))) * m;
+      const double obliquity = rad_to_deg(std::atan2(n[0][1], n[0][0]));
+      root.tilt_deg = std::clamp(tilt, -kPelvisLimitsDeg[0], kPelvisLimitsDeg[0]);
+      root.obliquity_deg = std::clamp(obliquity, -kPelvisLimitsDeg[1], kPelvisLimitsDeg[1]);
+      if (root.tilt_deg != tilt || root.obliquity_deg != obliquity) {
+        ++out.report.pelvis_clamped;
+        ++out.report.clamped_total;
+      }
+    }
+    std::array<Mat3, kJointCount> realized;
+    realized[0] = pelvis_rotation(root);
     const Vec3 mid = 0.5 * (pos[static_cast<std::size_t>(bvh[find_joint("l_hip")])] +
                             pos[static_cast<std::size_t>(bvh[find_joint("r_hip")])]);
     root.position_m = world_from_bvh * mid * motion.scale_m - realized[0] * hip_mid_offset;

@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include <farm/base/rng.h>
+#include <farm/sim/clip.h>
 
 namespace farm::sim {
 namespace {
@@ -35,6 +36,77 @@ std::map<std::pair<int, int>, std::vector<Velocity>> velocity_pool(const Databas
 
 double jitter(Pcg32& rng, double amount) { return amount * (2.0 * rng.uniform() - 1.0); }
 
+// Sub-streams of Stream::kMotion besides the attempts (small integers) and vary()'s.
+constexpr std::uint64_t kStyleStream = 0x7374796c;  // "styl"
+
+// Midline DOFs that bend or turn to one side change sign when mirrored.
+double mirror_sign(int d) { return mirror_dof(d) == d && dofs()[d].axis != Axis::kX ? -1.0 : 1.0; }
+
+std::string mirror_name(const std::string& n) {
+  if (n.size() > 2 && n[1] == '_' && (n[0] == 'l' || n[0] == 'r'))
+    return std::string(1, n[0] == 'l' ? 'r' : 'l') + n.substr(1);
+  return n;
+}
+
+// The same action done with the other side of the body; false when a rule cannot be mirrored
+// with one gain (a group that mixes sides or midline DOFs of both signs).
+bool mirror_desc(ActionDesc& d) {
+  for (const SyncDesc& s : d.sync)
+    for (const std::string& n : {s.follower, s.leader})
+      if (find_dof(n) < 0 && n.rfind("l_", 0) != 0 && n.rfind("r_", 0) != 0) return false;
+  for (UnitUse& u : d.uses) u.mirror = !u.mirror;
+  std::array<double, kDofCount> pose{};
+  for (int k = 0; k < kDofCount; ++k) pose[k] = mirror_sign(k) * d.pose[mirror_dof(k)];
+  d.pose = pose;
+  for (SyncDesc& s : d.sync) {
+    s.follower = mirror_name(s.follower);
+    s.leader = mirror_name(s.leader);
+    const int f = find_dof(s.follower), l = find_dof(s.leader);
+    const double sf = f >= 0 ? mirror_sign(f) : 1.0, sl = l >= 0 ? mirror_sign(l) : 1.0;
+    s.gain *= sf * sl;
+    s.offset_deg *= sf;
+  }
+  return true;
+}
+
+// A DOF the built action never moves: every segment a generated silence.
+bool at_rest(const Channel& ch) {
+  for (const Segment& s : ch.segments)
+    if (s.kind != SegmentKind::kSilence || !s.unit.empty()) return false;
+  return true;
+}
+
+// Posture of one performer: offsets (deg) of the DOFs at rest, drawn once per clip. A relaxed
+// stance has soft knees with the hips and ankles following (feet stay flat), a slight trunk lean,
+// a head that is not exactly level and arms that hang a little out and bent.
+void apply_posture(ActionDesc& d, const Action& authored, double scale, Pcg32& rng,
+                   std::vector<MutationRecord>& records) {
+  std::array<double, kDofCount> off{};
+  auto dof = [](const char* n) { return find_dof(n); };
+  const double knee = rng.uniform(0.0, 12.0);
+  for (const char* side : {"l", "r"}) {
+    const double k = std::max(0.0, knee + rng.uniform(-2.0, 2.0));
+    off[dof(fmt::format("{}_knee.flexion", side).c_str())] += k;
+    off[dof(fmt::format("{}_hip.flexion", side).c_str())] += 0.5 * k;
+    off[dof(fmt::format("{}_ankle.flexion", side).c_str())] += 0.5 * k;
+    off[dof(fmt::format("{}_shoulder.abduction", side).c_str())] += rng.uniform(1.0, 6.0);
+    off[dof(fmt::format("{}_shoulder.flexion", side).c_str())] += rng.uniform(-3.0, 6.0);
+    off[dof(fmt::format("{}_elbow.flexion", side).c_str())] += rng.uniform(3.0, 18.0);
+  }
+  off[dof("vl5.flexion")] += rng.uniform(-2.0, 6.0);
+  off[dof("vl5.lateral")] += rng.uniform(-1.5, 1.5);
+  off[dof("skullbase.flexion")] += rng.uniform(-4.0, 8.0);
+  int changed = 0;
+  for (int k = 0; k < kDofCount; ++k) {
+    if (off[k] == 0.0 || !at_rest(authored.dofs[k])) continue;
+    const DofInfo& info = dofs()[k];
+    d.pose[k] = std::clamp(d.pose[k] + scale * off[k], info.min_deg, info.max_deg);
+    ++changed;
+  }
+  records.push_back(
+      {fmt::format("posture: {} resting DOFs offset (knees {:.1f} deg)", changed, scale * knee)});
+}
+
 }  // namespace
 
 Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t seed,
@@ -49,9 +121,41 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
     return fail("mutation", "jitters must be ≥ 0 (amplitude and tempo jitter < 1)");
   if (opt.max_attempts < 1)
     return fail("mutation.max_attempts", fmt::format("{} must be ≥ 1", opt.max_attempts));
+  if (!(opt.posture_scale >= 0 && opt.posture_scale <= 2))
+    return fail("mutation.posture_scale", fmt::format("{} is outside [0, 2]", opt.posture_scale));
+  if (!(opt.mirror_probability >= 0 && opt.mirror_probability <= 1))
+    return fail("mutation.mirror_probability",
+                fmt::format("{} is outside [0, 1]", opt.mirror_probability));
   Result<Action> authored = build_action(db, desc);
   if (!authored.ok()) return authored.error();
 
+  // The performer: which side leads and how they stand, drawn once (not per attempt).
+  ActionDesc styled = desc;
+  std::vector<MutationRecord> style_records;
+  {
+    Pcg32 rng(hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kStyleStream}));
+    const bool mirrored = rng.uniform() < opt.strength * opt.mirror_probability;
+    if (mirrored && mirror_desc(styled)) style_records.push_back({"mirrored (other side leads)"});
+    if (opt.strength * opt.posture_scale > 0) {
+      Result<Action> base = build_action(db, styled);
+      if (!base.ok()) {
+        styled = desc;  // a mirrored action that does not build is done as authored
+        base = build_action(db, styled);
+        style_records.clear();
+      }
+      if (base.ok())
+        apply_posture(styled, *base, opt.strength * opt.posture_scale, rng, style_records);
+    }
+  }
+
+  // A draw whose feet skate is redrawn like one that leaves a joint limit (a swing foot that
+  // skims the ground after its knee's and hip's timing were jittered apart), unless the authored
+  // action itself skates more.
+  auto skate = [](const Action& a) {
+    Result<Clip> c = compile(a, CompileOptions{.fps = 60});
+    return c.ok() ? contact_speed_p90(*c) : 1e9;
+  };
+  const double skate_limit = std::max(kMaxContactSpeedMS, skate(*authored));
   const auto pool = velocity_pool(db);
   std::vector<std::string> used;
   for (const UnitUse& u : desc.uses)
@@ -64,7 +168,8 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
     Pcg32 rng(hash_mix(
         {seed, static_cast<std::uint64_t>(Stream::kMotion), static_cast<std::uint64_t>(attempt)}));
     Mutated m;
-    m.desc = desc;
+    m.desc = styled;
+    m.records = style_records;
     m.attempts = attempt + 1;
     double tempo = 1.0 + jitter(rng, s * opt.tempo_jitter);
     m.records.push_back({fmt::format("tempo x{:.4f}", tempo)});
@@ -115,10 +220,18 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
     for (const UnitDesc& u : db.units)
       if (!merged.find_unit(u.name)) merged.units.push_back(u);
     Result<Action> built = build_action(merged, m.desc);
-    if (built.ok()) {
-      m.action = std::move(built).value();
-      return m;
-    }
+    if (!built.ok()) continue;
+    VariationOptions vo = opt.variation;
+    vo.strength *= s;
+    vo.locomotion = desc.locomotion;
+    VariationReport vr;
+    Result<Action> varied =
+        vary(*built, hash_mix({seed, static_cast<std::uint64_t>(attempt)}), vo, &vr);
+    if (!varied.ok() || skate(*varied) > skate_limit) continue;
+    m.records.push_back({fmt::format("variation: {} idle actionlets, {} turning points moved",
+                                     vr.idle_actionlets, vr.moved_points)});
+    m.action = std::move(varied).value();
+    return m;
   }
   Mutated m;
   m.desc = desc;

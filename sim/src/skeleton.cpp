@@ -185,8 +185,16 @@ Mat3 joint_local_rotation(int joint, std::span<const double, kDofCount> angles_d
   return r;
 }
 
+Mat3 pelvis_rotation(const RootState& root) {
+  Mat3 r = axis_rotation({0, 1, 0}, deg_to_rad(root.yaw_deg + root.rotation_deg));
+  // Exact identity when the pelvis is level keeps clips without pelvis motion bit-identical.
+  if (root.tilt_deg != 0.0) r = r * axis_rotation({1, 0, 0}, deg_to_rad(root.tilt_deg));
+  if (root.obliquity_deg != 0.0) r = r * axis_rotation({0, 0, 1}, deg_to_rad(root.obliquity_deg));
+  return r;
+}
+
 void FkJob::run() const {
-  Mat3 root_rot = axis_rotation({0, 1, 0}, deg_to_rad(root.yaw_deg));
+  Mat3 root_rot = pelvis_rotation(root);
   for (int j = 0; j < kJointCount; ++j) {
     const JointInfo& info = kJoints[j];
     Mat3 local = joint_local_rotation(j, angles_deg);
@@ -208,10 +216,15 @@ void FkJob::foot_positions(std::span<Vec3, 4> out) const {
   }
 }
 
-double lowest_foot_height_m(std::span<const double, kDofCount> angles_deg, double height_m) {
+double lowest_foot_height_m(std::span<const double, kDofCount> angles_deg, double height_m,
+                            const RootState& pelvis) {
   std::array<Vec3, kJointCount> pos;
   std::array<Mat3, kJointCount> rot;
-  FkJob job{angles_deg, RootState{}, height_m, pos, rot};
+  RootState level;
+  level.tilt_deg = pelvis.tilt_deg;
+  level.obliquity_deg = pelvis.obliquity_deg;
+  level.rotation_deg = pelvis.rotation_deg;
+  FkJob job{angles_deg, level, height_m, pos, rot};
   job.run();
   std::array<Vec3, 4> feet;
   job.foot_positions(feet);

@@ -90,7 +90,11 @@ void expect_same_motion(const Clip& want, const Clip& got, const std::string& wh
     angle_err = std::max(angle_err, std::abs(got.angles_deg[i] - want.angles_deg[i]));
   for (std::size_t k = 0; k < want.root.size(); ++k) {
     root_err = std::max(root_err, glm::length(got.root[k].position_m - want.root[k].position_m));
-    yaw_err = std::max(yaw_err, std::abs(got.root[k].yaw_deg - want.root[k].yaw_deg));
+    // BVH carries the heading and the pelvis rotation as one Yrotation.
+    const RootState &g = got.root[k], &w = want.root[k];
+    yaw_err =
+        std::max({yaw_err, std::abs(g.yaw_deg + g.rotation_deg - w.yaw_deg - w.rotation_deg),
+                  std::abs(g.tilt_deg - w.tilt_deg), std::abs(g.obliquity_deg - w.obliquity_deg)});
   }
   EXPECT_LE(angle_err, kRoundTripAngleDeg) << what;
   EXPECT_LE(root_err, kRoundTripRootM) << what;
@@ -624,13 +628,19 @@ TEST(Bvh, NonZeroChannelOffTheDofAxesIsAnError) {
   t = text;
   t.replace(at, value_length(t, at), "4e-7");
   EXPECT_TRUE(parse_bvh(t, "test.bvh").ok());
-  // Root tilt is not representable either.
+  // The root's Xrotation is the pelvis tilt: read inside its range, an error beyond it.
   t = text;
   const std::size_t tilt = value_pos(t, line, 4);  // root Xrotation
   t.replace(tilt, value_length(t, tilt), "-3");
   r = parse_bvh(t, "test.bvh");
+  ASSERT_TRUE(r.ok()) << r.error().what();
+  EXPECT_EQ(r->root[2].tilt_deg, -3.0);
+  t = text;
+  t.replace(tilt, value_length(t, tilt), "-35");
+  r = parse_bvh(t, "test.bvh");
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().context, where(t, tilt)) << r.error().what();
+  EXPECT_NE(r.error().message.find("pelvis range"), std::string::npos) << r.error().what();
 }
 
 TEST(Bvh, StructuralErrorsNameWhatWasExpected) {

@@ -395,8 +395,13 @@ void expect_round_trip(const Clip& want, const std::string& what) {
   for (int k = 0; k < want.frames; ++k) {
     worst_m = std::max(worst_m, glm::length(got.root[static_cast<std::size_t>(k)].position_m -
                                             want.root[static_cast<std::size_t>(k)].position_m));
-    EXPECT_NEAR(got.root[static_cast<std::size_t>(k)].yaw_deg,
-                want.root[static_cast<std::size_t>(k)].yaw_deg, test::kMocapRoundTripDeg)
+    // The pelvis comes back as heading (its rotation folded in), tilt and obliquity.
+    const RootState &g = got.root[static_cast<std::size_t>(k)],
+                    &w = want.root[static_cast<std::size_t>(k)];
+    EXPECT_NEAR(g.yaw_deg + g.rotation_deg, w.yaw_deg + w.rotation_deg, test::kMocapRoundTripDeg)
+        << what << " frame " << k;
+    EXPECT_NEAR(g.tilt_deg, w.tilt_deg, test::kMocapRoundTripDeg) << what << " frame " << k;
+    EXPECT_NEAR(g.obliquity_deg, w.obliquity_deg, test::kMocapRoundTripDeg)
         << what << " frame " << k;
   }
   EXPECT_LT(worst, test::kMocapRoundTripDeg) << what;

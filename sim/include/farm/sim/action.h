@@ -19,10 +19,26 @@ namespace farm::sim {
 /// Root channels, in the body's heading frame. Forward/lateral are displacements (m) along the
 /// current heading and to its left, up is the flight height added above the ground contact (m),
 /// yaw is the heading (deg, positive turns left). Forward, lateral and yaw are relative: a pasted
-/// action continues from where the previous one ended.
-enum class RootChannel { kForward = 0, kLateral = 1, kUp = 2, kYaw = 3 };
-inline constexpr int kRootChannelCount = 4;
-/// "root.forward", "root.lateral", "root.up", "root.yaw".
+/// action continues from where the previous one ended. The pelvis channels are absolute angles of
+/// the pelvis in the heading frame (deg, ranges kPelvisLimitsDeg): tilt (anterior tilt, positive
+/// tips the top of the pelvis forward), obliquity (positive raises its left side) and rotation
+/// (positive turns it left of the heading); the trunk and legs hang from the pelvis.
+enum class RootChannel {
+  kForward = 0,
+  kLateral = 1,
+  kUp = 2,
+  kYaw = 3,
+  kTilt = 4,
+  kObliquity = 5,
+  kRotation = 6
+};
+inline constexpr int kRootChannelCount = 7;
+/// Range of motion of the pelvis channels tilt, obliquity and rotation (deg, symmetric ±).
+inline constexpr std::array<double, 3> kPelvisLimitsDeg{30.0, 20.0, 30.0};
+/// True for the channels measured in degrees: the 22 DOFs, root.yaw and the pelvis channels.
+bool is_angle_channel(int channel);
+/// "root.forward", "root.lateral", "root.up", "root.yaw", "root.tilt", "root.obliquity",
+/// "root.rotation".
 std::string_view root_channel_name(int i);
 /// Index of a root channel by name, or -1.
 int find_root_channel(std::string_view name);
@@ -50,7 +66,7 @@ struct Action {
   std::vector<Label> labels;
   std::vector<Junction> junctions;
 
-  /// Channel 0..21 = DOF, 22..25 = root channels.
+  /// Channel 0..21 = DOF, 22..28 = root channels (RootChannel order).
   [[nodiscard]] const Channel& channel(int i) const;
   [[nodiscard]] Channel& channel(int i);
 };

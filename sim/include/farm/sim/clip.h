@@ -70,6 +70,15 @@ struct CompileOptions {
 /// do not slide while they carry the body.
 Result<Clip> compile(const Action& action, const CompileOptions& options);
 
+/// The 90th percentile of the ground speed (m/s) of the feet while they touch the ground: for each
+/// pair of successive frames on which a heel or toe point of a foot is within 5 mm of the ground on
+/// both, the slowest such point of that foot (the one it pivots about); 0 when no foot touches.
+/// Every action of the vocabulary, authored or mutated, keeps it under kMaxContactSpeedMS at 60 fps
+/// (the other 10% are touch-down and lift-off instants).
+double contact_speed_p90(const Clip& clip);
+/// Upper bound of contact_speed_p90() for every clip the vocabulary makes (m/s, at 60 fps).
+inline constexpr double kMaxContactSpeedMS = 0.3;
+
 /// Writes the motion JSON (atomically: temporary file, then rename).
 Status write_motion_json(const Clip& clip, const std::filesystem::path& path);
 /// Reads a motion JSON written by write_motion_json (angles, root, labels, segments, seed).

@@ -128,6 +128,7 @@ struct RetargetReport {
   std::array<int, kDofCount> clamped{};  ///< samples clamped into each DOF's range
   int clamped_total = 0;
   std::array<double, kDofCount> worst_excess_deg{};  ///< largest clamp per DOF
+  int pelvis_clamped = 0;  ///< frames whose pelvis tilt or obliquity was clamped into range
 };
 
 /// A retargeted capture: the clip (angles, rates, root in metres, one label) and the report.

@@ -11,6 +11,7 @@
 
 #include <farm/base/result.h>
 #include <farm/sim/database.h>
+#include <farm/sim/variation.h>
 
 namespace farm::sim {
 
@@ -23,6 +24,15 @@ struct MutationOptions {
   double phase_jitter_s = 0.04;   ///< jitter of synchronisation phases, seconds
   double swap_probability = 0.3;  ///< chance that an actionlet takes another's velocity function
   int max_attempts = 32;          ///< redraws before the perturbation is halved
+  /// Performer style: posture offsets of the DOFs the action leaves at rest (soft knees, trunk
+  /// lean, head, arm carry), drawn once per clip; scaled by strength. 0 disables.
+  double posture_scale = 1.0;  ///< [0, 2]
+  /// Chance that the performer does the action with the other hand / leg (the whole action is
+  /// mirrored: left-handed waves, kicks, punches; turns to the other side), [0, 1].
+  double mirror_probability = 0.12;
+  /// Idle motion, heading drift and per-actionlet jitter (variation.h); its strength is
+  /// multiplied by `strength`.
+  VariationOptions variation;
 };
 
 /// One change mutation made (for the motion JSON and for tests).

@@ -85,10 +85,18 @@ bool is_connected_limb(std::span<const int> dof_indices);
 inline constexpr double kReferenceHeightM = 1.75;
 
 /// Pelvis (root) state of one frame.
+/// The pelvis orientation is world_from_pelvis = Ry(yaw + rotation) · Rx(tilt) · Rz(obliquity)
+/// (the axes of the zero pose: X left, Y up, Z forward).
 struct RootState {
-  Vec3 position_m{0.0};  ///< sacroiliac position in world metres
-  double yaw_deg = 0.0;  ///< heading about +Y; 0 faces +Z, positive turns toward +X (left)
+  Vec3 position_m{0.0};        ///< sacroiliac position in world metres
+  double yaw_deg = 0.0;        ///< heading about +Y; 0 faces +Z, positive turns toward +X (left)
+  double tilt_deg = 0.0;       ///< pelvis anterior tilt about its +X (top of the pelvis forward)
+  double obliquity_deg = 0.0;  ///< pelvis obliquity about its +Z (left side up)
+  double rotation_deg = 0.0;   ///< pelvis rotation about +Y relative to the heading (to the left)
 };
+
+/// world_from_pelvis of a root state (see RootState).
+Mat3 pelvis_rotation(const RootState& root);
 
 /// Local rotation of one joint from its DOF angles (degrees), Euler order = DOF order,
 /// intrinsic (R = R(dof0) · R(dof1) · R(dof2)).
@@ -109,7 +117,9 @@ struct FkJob {
 };
 
 /// Height of the lowest heel/toe point above the sacroiliac (negative, metres) for a pose with the
-/// root at the origin and zero yaw. Used to put the feet on the ground.
-double lowest_foot_height_m(std::span<const double, kDofCount> angles_deg, double height_m);
+/// root at the origin and zero yaw, the pelvis turned as `pelvis` says (its position and yaw are
+/// ignored). Used to put the feet on the ground.
+double lowest_foot_height_m(std::span<const double, kDofCount> angles_deg, double height_m,
+                            const RootState& pelvis = {});
 
 }  // namespace farm::sim

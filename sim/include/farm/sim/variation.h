@@ -1,0 +1,57 @@
+#pragma once
+/// \file
+/// The living body: the variation mutation adds to a built action so that no two clips, cycles or
+/// executions are the same and no part of the body is ever frozen (sim/README.md, "Variation").
+/// Three passes, each keeping every actionlet whole and valid (Eq. 4–5: zero velocity at both
+/// ends, monotone between them), C0/C1 at every junction and every joint limit:
+/// - idle motion: a silence of a DOF or pelvis channel (a part of the body the action does not
+///   use, or a pause) becomes a chain of small actionlets around the held value that returns to
+///   it where the silence ends (breathing-scale trunk sway, head motion, soft knees, arms that
+///   hang and drift, weight on one hip then the other);
+/// - heading drift: in locomotion, the heading wanders instead of staying exactly straight;
+/// - turning points: the value and the time of every junction between two whole actionlets or
+///   silences moves by a small random amount, so every cycle of a periodic unit and every
+///   execution of an actionlet differs (amplitude and timing jitter per actionlet).
+/// Segments that are not whole actionlets or silences (transitions, blends, cut pieces) and the
+/// root's translation are never changed.
+
+#include <cstdint>
+
+#include <farm/base/result.h>
+#include <farm/sim/action.h>
+
+namespace farm::sim {
+
+/// How much variation to add. Every amount is scaled by `strength`.
+struct VariationOptions {
+  double strength = 1.0;            ///< [0, 1]; 0 returns the action unchanged
+  double idle_scale = 1.0;          ///< multiplies the idle amplitudes (idle_amplitude_deg), [0, 3]
+  double idle_min_hold_s = 0.6;     ///< silences at least this long get idle motion, [0.3, 60]
+  double extreme_jitter = 0.1;      ///< relative jitter of a turning point's value, [0, 0.3]
+  double extreme_jitter_deg = 1.0;  ///< plus this much absolute jitter (deg), [0, 5]
+  double timing_jitter = 0.06;      ///< relative jitter of a turning point's time, [0, 0.3]
+  double heading_drift_deg = 8.0;   ///< amplitude of the heading's wander in locomotion, [0, 30]
+  bool locomotion = false;          ///< the action travels (heading drift applies)
+};
+
+/// Counts of what vary() changed.
+struct VariationReport {
+  int idle_actionlets = 0;  ///< actionlets added in place of silences
+  int moved_points = 0;     ///< turning points whose value or time moved
+};
+
+/// Amplitude (deg) of the idle motion of channel c (a DOF 0..21 or a pelvis channel); 0 for the
+/// root's translation and heading.
+double idle_amplitude_deg(int channel);
+
+/// Adds the variation to `action`. Every draw comes from
+/// Pcg32(hash_mix(seed, Stream::kMotion, kVariationStream, pass, channel)), so a channel's
+/// variation does not depend on any other channel's and the same seed gives bit-identical output.
+/// Fails on options out of range; never returns an action outside the joint limits (checked).
+Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOptions& options,
+                    VariationReport* report = nullptr);
+
+/// The sub-stream tag of vary()'s draws inside Stream::kMotion.
+inline constexpr std::uint64_t kVariationStream = 0x76617279;  // "vary"
+
+}  // namespace farm::sim

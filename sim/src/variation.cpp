@@ -1,0 +1,260 @@
+#include <farm/sim/variation.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include <farm/base/rng.h>
+
+namespace farm::sim {
+namespace {
+
+constexpr int kTilt = kDofCount + static_cast<int>(RootChannel::kTilt);
+constexpr int kYaw = kDofCount + static_cast<int>(RootChannel::kYaw);
+
+// Idle amplitudes (deg) in DOF order y0..y21: the size of the sway a relaxed standing person
+// shows over a few seconds (trunk and pelvis a degree or two, head and hanging arms a few, knees
+// that soften and straighten; Winter, "Human balance and posture control during standing and
+// walking", Gait & Posture 1995: quiet-stance sway of a few centimetres at the hip).
+constexpr std::array<double, kDofCount> kIdleDeg{
+    1.5, 1.0, 1.5,             // vl5 flexion, lateral, rotation
+    3.0, 2.0, 3.0,             // l_shoulder flexion, abduction, rotation
+    3.0,                       // skullbase flexion
+    4.0,                       // l_elbow
+    3.0, 2.0, 3.0, 4.0,        // r_shoulder ×3, r_elbow
+    1.5, 1.2, 1.5, 4.0, 1.5,   // l_hip flexion, abduction, rotation, l_knee, l_ankle
+    1.5, 1.2, 1.5, 4.0, 1.5};  // right leg
+constexpr std::array<double, 3> kIdlePelvisDeg{1.0, 1.5, 2.0};  // tilt, obliquity, rotation
+
+void limits_of(int c, double& lo, double& hi) {
+  if (c < kDofCount) {
+    lo = dofs()[c].min_deg;
+    hi = dofs()[c].max_deg;
+  } else if (c >= kTilt) {
+    hi = kPelvisLimitsDeg[static_cast<std::size_t>(c - kTilt)];
+    lo = -hi;
+  } else {
+    lo = -1e18;
+    hi = 1e18;
+  }
+}
+
+Segment silence(double b, double e, double v, const Segment& like) {
+  Segment s;
+  s.kind = SegmentKind::kSilence;
+  s.begin_s = b;
+  s.end_s = e;
+  s.piece.kind = PieceKind::kHold;
+  s.piece.t0 = b;
+  s.piece.t1 = e;
+  s.piece.start = v;
+  s.unit = like.unit;
+  s.action = like.action;
+  return s;
+}
+
+Segment actionlet(double b, double e, double from, double to, double T, const Segment& like) {
+  Segment s;
+  s.kind = SegmentKind::kActionlet;
+  s.begin_s = b;
+  s.end_s = e;
+  s.piece.kind = PieceKind::kProfile;
+  s.piece.t0 = b;
+  s.piece.t1 = e;
+  s.piece.start = from;
+  s.piece.amplitude = to - from;
+  s.piece.shape = Shape::kHalfSine;
+  s.piece.T = T;
+  s.unit = like.unit;
+  s.action = like.action;
+  return s;
+}
+
+bool editable(const Segment& s) {
+  if (s.kind == SegmentKind::kSilence) return s.piece.kind == PieceKind::kHold;
+  return s.is_whole_actionlet() && s.piece.kind == PieceKind::kProfile;
+}
+
+// Idle motion in place of the silence `hold`: holds and small actionlets around its value,
+// returning to it at the end unless `free_end` (the silence ends the channel).
+void idle_chain(const Segment& hold, bool free_end, double sigma, double lo, double hi,
+                double pause_scale, Pcg32& rng, std::vector<Segment>& out, int& count) {
+  const double b = hold.begin_s, e = hold.end_s, v = hold.piece.start;
+  const std::string unit = hold.unit.empty() ? "idle" : hold.unit + "@idle";
+  Segment like = hold;
+  like.unit = unit;
+  double t = b, cur = v;
+  auto push_hold = [&](double t1) {
+    if (t1 > t) out.push_back(silence(t, t1, cur, like));
+    t = std::max(t, t1);
+  };
+  auto push_move = [&](double t1, double target) {
+    out.push_back(actionlet(t, t1, cur, target, rng.uniform(0.35, 0.65), like));
+    cur = target;
+    t = t1;
+    ++count;
+  };
+  constexpr double kReturnS = 0.6;  // time kept for the way back
+  for (;;) {
+    const double h = pause_scale * rng.uniform(0.05, 0.6);
+    const double d = rng.uniform(0.5, 1.4);
+    if (t + h + d + (free_end ? 0.0 : kReturnS) > e) break;
+    const double target = std::clamp(v + sigma * rng.uniform(-1.0, 1.0), lo, hi);
+    if (std::abs(target - cur) < 0.05) {
+      push_hold(t + h + d);
+      continue;
+    }
+    push_hold(t + h);
+    push_move(t + d, target);
+  }
+  if (!free_end && cur != v) {
+    const double d = std::min(e - t, rng.uniform(kReturnS, 1.0));
+    push_hold(e - d);
+    push_move(e, v);
+  }
+  push_hold(e);
+}
+
+// Moves the value and time of every junction inside runs of whole actionlets and silences.
+void jitter_points(std::vector<Segment>& segs, double duration, double rel_value, double abs_value,
+                   double rel_time, double lo, double hi, Pcg32& rng, int& moved) {
+  std::size_t i = 0;
+  while (i < segs.size()) {
+    if (!editable(segs[i])) {
+      ++i;
+      continue;
+    }
+    std::size_t j = i;
+    while (j < segs.size() && editable(segs[j])) ++j;
+    // Run [i, j): boundaries k = 0..n at times tk, values vk.
+    const std::size_t n = j - i;
+    std::vector<double> tk(n + 1), vk(n + 1);
+    for (std::size_t k = 0; k < n; ++k) {
+      tk[k] = segs[i + k].begin_s;
+      vk[k] = segs[i + k].piece.start;
+    }
+    tk[n] = segs[j - 1].end_s;
+    vk[n] = segs[j - 1].piece.start + segs[j - 1].piece.amplitude;
+    const bool free_end = j == segs.size() && std::abs(tk[n] - duration) < 1e-9;
+    auto amp = [&](std::size_t k) {  // |amplitude| of segment k of the run (0 for silences)
+      return std::abs(segs[i + k].piece.amplitude);
+    };
+    auto is_silence = [&](std::size_t k) { return segs[i + k].kind == SegmentKind::kSilence; };
+    // Values: a boundary joined to the next by a silence shares its value, so groups of
+    // boundaries move together; the first group is fixed, the last too unless the run ends the
+    // channel. Each move is at most 0.3 of the smaller adjacent actionlet, so every actionlet
+    // keeps its direction and at least 0.4 of its amplitude.
+    std::vector<double> nv = vk;
+    std::size_t k = 0;
+    while (k <= n) {
+      std::size_t g = k;
+      while (g < n && is_silence(g)) ++g;  // boundaries k..g share a value
+      const bool fixed = k == 0 || (g == n && !free_end);
+      if (!fixed) {
+        double adj_min = 1e300, adj_max = 0;
+        if (k > 0) {
+          adj_min = std::min(adj_min, amp(k - 1));
+          adj_max = std::max(adj_max, amp(k - 1));
+        }
+        if (g < n) {
+          adj_min = std::min(adj_min, amp(g));
+          adj_max = std::max(adj_max, amp(g));
+        }
+        double d = rng.uniform(-1.0, 1.0) * (rel_value * adj_max + abs_value);
+        d = std::clamp(d, -0.3 * adj_min, 0.3 * adj_min);
+        const double v = std::clamp(vk[k] + d, lo, hi);
+        if (v != vk[k]) ++moved;
+        for (std::size_t q = k; q <= g; ++q) nv[q] = v;
+      }
+      k = g + 1;
+    }
+    // Times: interior boundaries move by at most rel_time (≤ 0.3) of the shorter neighbour.
+    std::vector<double> nt = tk;
+    for (std::size_t q = 1; q < n; ++q) {
+      const double room = std::min(tk[q] - tk[q - 1], tk[q + 1] - tk[q]);
+      nt[q] = tk[q] + rel_time * room * rng.uniform(-1.0, 1.0);
+    }
+    for (std::size_t q = 0; q < n; ++q) {
+      const Segment& old = segs[i + q];
+      segs[i + q] = old.kind == SegmentKind::kSilence
+                        ? silence(nt[q], nt[q + 1], nv[q], old)
+                        : actionlet(nt[q], nt[q + 1], nv[q], nv[q + 1], old.piece.T, old);
+      segs[i + q].piece.shape = old.piece.shape;
+    }
+    i = j;
+  }
+}
+
+}  // namespace
+
+double idle_amplitude_deg(int channel) {
+  if (channel >= 0 && channel < kDofCount) return kIdleDeg[static_cast<std::size_t>(channel)];
+  if (channel >= kTilt && channel < kChannelCount)
+    return kIdlePelvisDeg[static_cast<std::size_t>(channel - kTilt)];
+  return 0.0;
+}
+
+Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOptions& o,
+                    VariationReport* report) {
+  auto in = [](double v, double lo, double hi) { return v >= lo && v <= hi; };
+  if (!in(o.strength, 0, 1))
+    return fail("variation.strength", fmt::format("{} is outside [0, 1]", o.strength));
+  if (!in(o.idle_scale, 0, 3))
+    return fail("variation.idle_scale", fmt::format("{} is outside [0, 3]", o.idle_scale));
+  if (!in(o.idle_min_hold_s, 0.3, 60))
+    return fail("variation.idle_min_hold_s",
+                fmt::format("{} s is outside [0.3, 60] s", o.idle_min_hold_s));
+  if (!in(o.extreme_jitter, 0, 0.3) || !in(o.extreme_jitter_deg, 0, 5) ||
+      !in(o.timing_jitter, 0, 0.3) || !in(o.heading_drift_deg, 0, 30))
+    return fail("variation", "jitters outside their ranges (sim/README.md, \"Variation\")");
+  VariationReport local;
+  VariationReport& rep = report ? *report : local;
+  rep = {};
+  if (o.strength == 0.0) return action;
+
+  Action out = action;
+  const double s = o.strength;
+  for (int c = 0; c < kChannelCount; ++c) {
+    const bool yaw = c == kYaw;
+    const double sigma = yaw ? (o.locomotion ? o.heading_drift_deg : 0.0) : idle_amplitude_deg(c);
+    const bool jitter = c < kDofCount || c >= kTilt;
+    if (sigma == 0.0 && !jitter) continue;
+    Channel& ch = out.channel(c);
+    double lo = 0, hi = 0;
+    limits_of(c, lo, hi);
+    if (sigma > 0.0) {
+      Pcg32 rng(hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kVariationStream, 0,
+                          static_cast<std::uint64_t>(c)}));
+      std::vector<Segment> segs;
+      for (std::size_t i = 0; i < ch.segments.size(); ++i) {
+        const Segment& g = ch.segments[i];
+        const bool long_hold = g.kind == SegmentKind::kSilence &&
+                               g.piece.kind == PieceKind::kHold &&
+                               g.end_s - g.begin_s >= o.idle_min_hold_s;
+        // The heading only wanders where the whole channel is one hold (a straight walk).
+        if (long_hold && (!yaw || ch.segments.size() == 1)) {
+          const bool free_end = i + 1 == ch.segments.size() || yaw;
+          idle_chain(g, free_end, s * o.idle_scale * sigma, lo, hi, yaw ? 0.3 : 1.0, rng, segs,
+                     rep.idle_actionlets);
+        } else {
+          segs.push_back(g);
+        }
+      }
+      ch.segments = std::move(segs);
+    }
+    if (jitter) {
+      Pcg32 rng(hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kVariationStream, 1,
+                          static_cast<std::uint64_t>(c)}));
+      jitter_points(ch.segments, out.duration_s, s * o.extreme_jitter, s * o.extreme_jitter_deg,
+                    s * o.timing_jitter, lo, hi, rng, rep.moved_points);
+    }
+  }
+  Status limits = check_limits(out, action.name);
+  if (!limits.ok()) return limits.error();
+  return out;
+}
+
+}  // namespace farm::sim

@@ -1,0 +1,314 @@
+// The living body (variation.h), the pelvis channels and the performer's style (mutation.h):
+// every guarantee of the authored vocabulary still holds after variation, and the variation is
+// really there — idle parts move, cycles differ, the heading drifts, left-handed performers exist.
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <set>
+#include <string>
+#include <vector>
+
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <farm/base/rng.h>
+#include <farm/sim/bvh.h>
+#include <farm/sim/clip.h>
+#include <farm/sim/mutation.h>
+#include <farm/sim/variation.h>
+
+#include "test_util.h"
+
+namespace farm::sim {
+namespace {
+
+using test::built;
+
+constexpr int kTiltChannel = kDofCount + static_cast<int>(RootChannel::kTilt);
+constexpr int kObliquityChannel = kDofCount + static_cast<int>(RootChannel::kObliquity);
+constexpr int kRotationChannel = kDofCount + static_cast<int>(RootChannel::kRotation);
+
+Mutated mutated(const std::string& name, std::uint64_t seed, const MutationOptions& o = {}) {
+  const Database& db = builtin_database();
+  Result<Mutated> m = mutate(db, *db.find_action(name), seed, o);
+  EXPECT_TRUE(m.ok()) << (m.ok() ? "" : m.error().what());
+  return m.ok() ? std::move(m).value() : Mutated{};
+}
+
+double range_of(const Channel& ch, double t0, double t1) {
+  double lo = 0, hi = 0;
+  ch.range(t0, t1, lo, hi);
+  return hi - lo;
+}
+
+TEST(Variation, StrengthZeroReturnsTheActionUnchanged) {
+  Action a = built("wave");
+  VariationOptions o;
+  o.strength = 0;
+  Result<Action> v = vary(a, 5, o);
+  ASSERT_TRUE(v.ok());
+  for (int c = 0; c < kChannelCount; ++c) {
+    ASSERT_EQ(v->channel(c).segments.size(), a.channel(c).segments.size()) << channel_name(c);
+    for (double t = 0; t <= a.duration_s; t += 0.01)
+      EXPECT_EQ(v->channel(c).eval(t).value, a.channel(c).eval(t).value);
+  }
+}
+
+TEST(Variation, BadOptionsAreErrors) {
+  Action a = built("walk");
+  auto bad = [&](auto set, const char* field) {
+    VariationOptions o;
+    set(o);
+    Result<Action> v = vary(a, 1, o);
+    ASSERT_FALSE(v.ok()) << field;
+    EXPECT_NE(v.error().what().find(field), std::string::npos) << v.error().what();
+  };
+  bad([](VariationOptions& o) { o.strength = 1.5; }, "strength");
+  bad([](VariationOptions& o) { o.idle_scale = -1; }, "idle_scale");
+  bad([](VariationOptions& o) { o.idle_min_hold_s = 0.01; }, "idle_min_hold_s");
+  bad([](VariationOptions& o) { o.timing_jitter = 0.5; }, "variation");
+}
+
+// Idle parts are never frozen: in a wave the legs, the other arm, the trunk, the head and the
+// pelvis move by a degree or more, but by no more than a relaxed stance does.
+TEST(Variation, IdlePartsOfTheBodyMove) {
+  Action a = built("wave");
+  VariationReport rep;
+  Result<Action> v = vary(a, 42, VariationOptions{}, &rep);
+  ASSERT_TRUE(v.ok()) << v.error().what();
+  EXPECT_GT(rep.idle_actionlets, 20);
+  for (const char* dof : {"l_knee.flexion", "l_hip.abduction", "vl5.flexion", "skullbase.flexion",
+                          "l_elbow.flexion", "l_shoulder.flexion"}) {
+    const int d = find_dof(dof);
+    EXPECT_EQ(range_of(a.dofs[d], 0, a.duration_s), 0.0) << dof << " is held in the authored wave";
+    const double r = range_of(v->dofs[d], 0, v->duration_s);
+    EXPECT_GT(r, 0.5) << dof;
+    EXPECT_LT(r, 2.0 * idle_amplitude_deg(d) + 1e-9) << dof;
+  }
+  for (int c : {kTiltChannel, kObliquityChannel, kRotationChannel})
+    EXPECT_GT(range_of(v->channel(c), 0, v->duration_s), 0.2) << channel_name(c);
+}
+
+// No two strides are the same: every extreme of the walking hip differs from the one a stride
+// earlier, by less than the stride's own amplitude.
+TEST(Variation, NoTwoCyclesAreIdentical) {
+  Action a = built("walk");
+  Result<Action> v = vary(a, 7, VariationOptions{.locomotion = true});
+  ASSERT_TRUE(v.ok());
+  const int hip = find_dof("l_hip.flexion");
+  std::vector<double> ext, times;
+  for (const Segment& s : v->dofs[hip].segments)
+    if (s.is_whole_actionlet()) {
+      ext.push_back(s.piece.start + s.piece.amplitude);
+      times.push_back(s.end_s);
+    }
+  ASSERT_GT(ext.size(), 5u);
+  for (std::size_t i = 2; i < ext.size(); ++i) {
+    EXPECT_NE(ext[i], ext[i - 2]) << "extreme " << i;
+    EXPECT_LT(std::abs(ext[i] - ext[i - 2]), 15.0) << "extreme " << i;
+  }
+  std::set<double> periods;
+  for (std::size_t i = 2; i < times.size(); ++i) periods.insert(times[i] - times[i - 2]);
+  EXPECT_GT(periods.size(), times.size() / 2) << "cycle durations vary";
+}
+
+TEST(Variation, HeadingDriftsOnlyInLocomotion) {
+  const int yaw = kDofCount + static_cast<int>(RootChannel::kYaw);
+  Action walk = built("walk");
+  Result<Action> v = vary(walk, 3, VariationOptions{.locomotion = true});
+  ASSERT_TRUE(v.ok());
+  EXPECT_GT(range_of(v->channel(yaw), 0, v->duration_s), 1.0);
+  Result<Action> w = vary(built("wave"), 3, VariationOptions{});
+  ASSERT_TRUE(w.ok());
+  EXPECT_EQ(range_of(w->channel(yaw), 0, w->duration_s), 0.0);
+}
+
+TEST(Variation, SameSeedSameMotionOtherSeedOtherMotion) {
+  Action a = built("squat");
+  Result<Action> x = vary(a, 11, {}), y = vary(a, 11, {}), z = vary(a, 12, {});
+  ASSERT_TRUE(x.ok() && y.ok() && z.ok());
+  Result<Clip> cx = compile(*x, {}), cy = compile(*y, {}), cz = compile(*z, {});
+  ASSERT_TRUE(cx.ok() && cy.ok() && cz.ok());
+  EXPECT_EQ(cx->angles_deg, cy->angles_deg);
+  EXPECT_NE(cx->angles_deg, cz->angles_deg);
+}
+
+// Every guarantee of the authored vocabulary holds after mutation with variation: smooth (C0/C1
+// everywhere), whole actionlets satisfy Eq. 4–5, joint and pelvis limits, feet on the ground and
+// not skating.
+class EveryMutatedAction : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(EveryMutatedAction, KeepsEveryGuarantee) {
+  for (std::uint64_t seed = 0; seed < 6; ++seed) {
+    const std::string what = GetParam() + " seed " + std::to_string(seed);
+    Mutated m = mutated(GetParam(), hash_mix({77, seed}));
+    test::expect_smooth(m.action, what);
+    if (HasFailure()) return;
+    int checked = 0;
+    for (int c = 0; c < kChannelCount; ++c)
+      for (const Segment& s : m.action.channel(c).segments) {
+        if (!s.is_whole_actionlet()) continue;
+        ++checked;
+        ASSERT_EQ(s.eval(s.begin_s).rate, 0.0) << what;
+        ASSERT_EQ(s.eval(s.end_s).rate, 0.0) << what;
+        for (int i = 1; i < 20; ++i) {
+          double t = s.begin_s + (s.end_s - s.begin_s) * i / 20.0;
+          ASSERT_GT(s.eval(t).rate * s.piece.amplitude, 0.0) << what << " " << channel_name(c);
+        }
+      }
+    EXPECT_GT(checked, 0);
+    ASSERT_TRUE(check_limits(m.action, what).ok()) << check_limits(m.action, what).error().what();
+    Result<Clip> clip = compile(m.action, CompileOptions{.fps = 60});
+    ASSERT_TRUE(clip.ok());
+    std::vector<double> speeds;
+    std::array<Vec3, 4> prev{};
+    double lowest_overall = 1e9;
+    for (int k = 0; k < clip->frames; ++k) {
+      std::array<Vec3, 4> feet = test::feet_world(*clip, k);
+      double lowest = 1e9;
+      for (const Vec3& f : feet) lowest = std::min(lowest, f.y);
+      ASSERT_GE(lowest, -1e-9) << what << " frame " << k;
+      lowest_overall = std::min(lowest_overall, lowest);
+      for (int foot = 0; k > 0 && foot < 2; ++foot) {
+        double pivot = 1e9;
+        for (int i = 2 * foot; i < 2 * foot + 2; ++i)
+          if (feet[i].y < 0.005 && prev[i].y < 0.005)
+            pivot = std::min(pivot,
+                             std::hypot(feet[i].x - prev[i].x, feet[i].z - prev[i].z) * clip->fps);
+        if (pivot < 1e9) speeds.push_back(pivot);
+      }
+      prev = feet;
+    }
+    EXPECT_NEAR(lowest_overall, 0.0, 1e-9) << what;
+    ASSERT_FALSE(speeds.empty());
+    std::sort(speeds.begin(), speeds.end());
+    EXPECT_LT(speeds[speeds.size() * 9 / 10], 0.3) << what << ": p90 contact speed, m/s";
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Builtin, EveryMutatedAction,
+                         ::testing::ValuesIn(builtin_database().action_names()),
+                         [](const auto& param_info) { return param_info.param; });
+
+// Left-handed performers: with the mirror always drawn, the wave is done by the left arm.
+TEST(Style, MirroredPerformerUsesTheOtherSide) {
+  MutationOptions o;
+  o.mirror_probability = 1.0;
+  Mutated m = mutated("wave", 9, o);
+  const int l = find_dof("l_shoulder.abduction"), r = find_dof("r_shoulder.abduction");
+  EXPECT_GT(range_of(m.action.dofs[l], 0, m.action.duration_s), 60.0);
+  EXPECT_LT(range_of(m.action.dofs[r], 0, m.action.duration_s), 15.0);
+  // ... and a turn goes the other way.
+  Mutated t = mutated("turn_around", 9, o);
+  const Channel& yaw = t.action.channel(kDofCount + static_cast<int>(RootChannel::kYaw));
+  EXPECT_LT(yaw.eval(t.action.duration_s).value, -90.0);
+  // Over many seeds both sides occur at the default probability.
+  int left = 0;
+  for (std::uint64_t s = 0; s < 200; ++s) {
+    Mutated w = mutated("wave", s);
+    left += range_of(w.action.dofs[l], 0, w.action.duration_s) > 60.0;
+  }
+  EXPECT_GT(left, 8);
+  EXPECT_LT(left, 50);
+}
+
+// The performer's posture: resting DOFs take a persistent offset (soft knees with the hips and
+// ankles following, so the feet stay flat), the same for the whole clip.
+TEST(Style, PostureOffsetsTheRestingDofs) {
+  MutationOptions o;
+  o.variation.strength = 0;  // posture alone
+  std::set<double> knees;
+  const int knee = find_dof("l_knee.flexion"), hip = find_dof("l_hip.flexion"),
+            ankle = find_dof("l_ankle.flexion");
+  for (std::uint64_t s = 0; s < 20; ++s) {
+    Mutated m = mutated("wave", s, o);
+    const double k = m.action.dofs[knee].eval(1.0).value;
+    EXPECT_GE(k, 0.0);
+    EXPECT_LE(k, 14.0);
+    knees.insert(k);
+    EXPECT_EQ(range_of(m.action.dofs[knee], 0, m.action.duration_s), 0.0);
+    EXPECT_NEAR(m.action.dofs[hip].eval(1.0).value, m.desc.pose[hip], 1e-12);
+    EXPECT_GE(m.action.dofs[ankle].eval(1.0).value, 0.0);
+  }
+  EXPECT_GT(knees.size(), 15u);
+}
+
+// Pelvis channels: the trunk and legs hang from the pelvis; a level pelvis gives the old FK.
+TEST(Pelvis, TiltObliquityAndRotationTurnTheBody) {
+  std::array<double, kDofCount> zero{};
+  std::array<Vec3, kJointCount> p0, p1;
+  std::array<Mat3, kJointCount> r0, r1;
+  FkJob{zero, RootState{}, 1.75, p0, r0}.run();
+  RootState tilted;
+  tilted.tilt_deg = 20;
+  FkJob{zero, tilted, 1.75, p1, r1}.run();
+  const int neck = find_joint("skullbase"), lhip = find_joint("l_hip"), rhip = find_joint("r_hip");
+  EXPECT_GT(p1[neck].z, p0[neck].z + 0.1);  // anterior tilt: the trunk leans forward
+  RootState oblique;
+  oblique.obliquity_deg = 10;
+  FkJob{zero, oblique, 1.75, p1, r1}.run();
+  EXPECT_GT(p1[lhip].y, p1[rhip].y + 0.02);  // left side up
+  RootState turned;
+  turned.rotation_deg = 15;
+  FkJob{zero, turned, 1.75, p1, r1}.run();
+  EXPECT_GT(p1[rhip].z, p1[lhip].z + 0.02);  // turned left: the right hip comes forward
+  // The feet are put on the ground with the pelvis as it is: the lowest foot point of the
+  // oblique pelvis's FK, which differs from the level one.
+  FkJob job{zero, oblique, 1.75, p1, r1};
+  job.run();
+  std::array<Vec3, 4> feet;
+  job.foot_positions(feet);
+  double lowest = 1e9;
+  for (const Vec3& f : feet) lowest = std::min(lowest, f.y);
+  EXPECT_NEAR(lowest_foot_height_m(zero, 1.75, oblique), lowest, 1e-12);
+  EXPECT_GT(std::abs(lowest - lowest_foot_height_m(zero, 1.75)), 0.001);
+}
+
+TEST(Pelvis, WalkingPelvisRotatesAndDropsWithTheStride) {
+  Result<Clip> c = compile(built("walk"), CompileOptions{});
+  ASSERT_TRUE(c.ok());
+  double rot_lo = 1e9, rot_hi = -1e9, obl_lo = 1e9, obl_hi = -1e9;
+  for (const RootState& r : c->root) {
+    rot_lo = std::min(rot_lo, r.rotation_deg);
+    rot_hi = std::max(rot_hi, r.rotation_deg);
+    obl_lo = std::min(obl_lo, r.obliquity_deg);
+    obl_hi = std::max(obl_hi, r.obliquity_deg);
+  }
+  // Normal gait: pelvic rotation and obliquity of about ±4° (Perry, "Gait Analysis").
+  EXPECT_GT(rot_hi - rot_lo, 5.0);
+  EXPECT_LT(rot_hi - rot_lo, 14.0);
+  EXPECT_GT(obl_hi - obl_lo, 4.0);
+  EXPECT_LT(obl_hi - obl_lo, 12.0);
+}
+
+TEST(Pelvis, MotionJsonAndBvhKeepThePelvis) {
+  Mutated m = mutated("walk", 4);
+  Result<Clip> c = compile(m.action, CompileOptions{});
+  ASSERT_TRUE(c.ok());
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("farm_pelvis_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  ASSERT_TRUE(write_motion_json(*c, dir / "m.json").ok());
+  Result<Clip> back = read_motion_json(dir / "m.json");
+  ASSERT_TRUE(back.ok()) << back.error().what();
+  ASSERT_TRUE(write_bvh(*c, dir / "m.bvh").ok());
+  Result<Clip> bvh = read_bvh(dir / "m.bvh");
+  ASSERT_TRUE(bvh.ok()) << bvh.error().what();
+  for (int k = 0; k < c->frames; k += 7) {
+    EXPECT_NEAR(back->root[k].tilt_deg, c->root[k].tilt_deg, 1e-9);
+    EXPECT_NEAR(back->root[k].obliquity_deg, c->root[k].obliquity_deg, 1e-9);
+    EXPECT_NEAR(back->root[k].rotation_deg, c->root[k].rotation_deg, 1e-9);
+    // BVH folds the pelvis rotation into the heading; the joints land in the same places.
+    std::array<Vec3, kJointCount> pa, pb;
+    std::array<Mat3, kJointCount> ra, rb;
+    FkJob{c->angles(k), c->root[k], c->height_m, pa, ra}.run();
+    FkJob{bvh->angles(k), bvh->root[k], bvh->height_m, pb, rb}.run();
+    for (int j = 0; j < kJointCount; ++j) EXPECT_LT(glm::length(pa[j] - pb[j]), 1e-4) << k;
+  }
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace farm::sim

@@ -10,9 +10,9 @@ add_custom_command(
   DEPENDS ${FARM_VOCABULARY} ${CMAKE_CURRENT_SOURCE_DIR}/embed.cmake
   COMMENT "Embedding assets/actions/vocabulary.json")
 
-# The BVH name maps of assets/mocap/ are compiled in too (`--map cmu|daz`).
+# The BVH name maps of assets/mocap/ are compiled in too (`--map cmu|daz|acclaim`).
 set(FARM_MOCAP_MAPS_CPP)
-foreach(pair "cmu;kMapCmu" "daz;kMapDaz")
+foreach(pair "cmu;kMapCmu" "daz;kMapDaz" "acclaim;kMapAcclaim")
   list(GET pair 0 map)
   list(GET pair 1 name)
   set(out ${CMAKE_CURRENT_BINARY_DIR}/builtin_map_${map}.cpp)
@@ -36,6 +36,8 @@ add_library(farm_sim
   src/mutation.cpp
   src/bvh.cpp
   src/bvh_motion.cpp
+  src/asf_amc.cpp
+  src/bvh_map_infer.cpp
   src/mocap.cpp
   src/capture_fit.cpp
   ${FARM_VOCABULARY_CPP}

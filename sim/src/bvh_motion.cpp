@@ -421,6 +421,8 @@ void bvh_pose(const BvhMotion& motion, int frame, std::span<Mat3> out_world_from
       else
         translation[channel_axis(ch)] += value;
     }
+    // ASF bones turn about their own axes; BVH joints skip this (identity) to stay bit-identical.
+    if (joint.axis != Mat3(1.0)) local = joint.axis * local * glm::transpose(joint.axis);
     if (joint.parent < 0) {
       out_world_from_joint[j] = local;
       out_position[j] = translation;

@@ -23,6 +23,7 @@ namespace farm::sim {
 namespace detail {
 extern const std::string_view kMapCmu;
 extern const std::string_view kMapDaz;
+extern const std::string_view kMapAcclaim;
 }  // namespace detail
 
 namespace {
@@ -36,7 +37,7 @@ constexpr double kUpCosine = 0.7;
 // A heading is measured only when the pelvis forward axis leaves the vertical by this much.
 constexpr double kHeadingMinHorizontal = 1e-3;
 
-constexpr std::array<std::string_view, 3> kBuiltinNames{"cmu", "daz", "actionfarm"};
+constexpr std::array<std::string_view, 4> kBuiltinNames{"cmu", "daz", "acclaim", "actionfarm"};
 
 // ---------------------------------------------------------------------------------------------
 // Maps.
@@ -220,7 +221,7 @@ Result<BvhMap> load_bvh_map(const std::filesystem::path& path) {
 }
 
 const BvhMap* builtin_bvh_map(std::string_view name) {
-  static const std::array<BvhMap, 3> maps = [] {
+  static const std::array<BvhMap, 4> maps = [] {
     auto load = [](std::string_view text, const char* n) {
       Result<BvhMap> r = parse_bvh_map(text, fmt::format("builtin:{}.json", n));
       // The shipped maps are tested; failing here means the build embedded a broken file.
@@ -229,8 +230,8 @@ const BvhMap* builtin_bvh_map(std::string_view name) {
       m.name = n;
       return m;
     };
-    return std::array<BvhMap, 3>{load(detail::kMapCmu, "cmu"), load(detail::kMapDaz, "daz"),
-                                 identity_map()};
+    return std::array<BvhMap, 4>{load(detail::kMapCmu, "cmu"), load(detail::kMapDaz, "daz"),
+                                 load(detail::kMapAcclaim, "acclaim"), identity_map()};
   }();
   for (std::size_t i = 0; i < kBuiltinNames.size(); ++i)
     if (kBuiltinNames[i] == name) return &maps[i];

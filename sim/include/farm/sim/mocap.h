@@ -11,6 +11,7 @@
 /// column (reader), the map field (maps) or the DOF (segmentation).
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <filesystem>
 #include <span>
@@ -49,7 +50,11 @@ struct BvhJoint {
   int first_value = 0;               ///< index of its first value on a frame line
   bool has_end_site = false;
   Vec3 end_site{0.0};  ///< End Site offset, file units (valid when has_end_site)
-  int line = 0;        ///< line of its ROOT/JOINT keyword
+  int line = 0;        ///< line of its ROOT/JOINT keyword (ASF: of the bone's `begin`)
+  /// Orientation of the frame the rotation channels act in: the local rotation is
+  /// `axis · R(channels) · axisᵀ`. Identity for BVH (and then not applied at all, so BVH poses
+  /// are bit-identical); an ASF bone's `axis` (sim/README.md, "ASF/AMC").
+  Mat3 axis{1.0};
 };
 
 /// Whether the first frame is a T-pose inserted by the converter (the cgspeed CMU files do it).
@@ -78,6 +83,7 @@ struct BvhMotion {
                                  ///< "CMU units"
   double rest_height_units = 0;  ///< height of the rest pose (joints and End Sites), file units
   bool skipped_first_frame = false;
+  std::string format = "BVH";  ///< "BVH" or "ASF/AMC" (what was read)
 
   /// Joint index by name, or -1.
   [[nodiscard]] int find(std::string_view name) const;
@@ -101,6 +107,60 @@ void bvh_pose(const BvhMotion& motion, int frame, std::span<Mat3> out_world_from
               std::span<Vec3> out_position);
 
 // ---------------------------------------------------------------------------------------------
+// ASF/AMC (Acclaim) reader: the skeleton (.asf) and its motion (.amc) as a BvhMotion.
+
+/// Options of the ASF/AMC reader.
+struct AsfReadOptions {
+  double fps = 120.0;    ///< frame rate, > 0 (AMC files state none; CMU and HDM05 are 120 fps)
+  double scale_m = 0.0;  ///< metres per file unit, > 0; 0 = from `:units length` (0.0254 / length)
+};
+
+/// Limits of the ASF/AMC reader, checked before anything is allocated from a count in the file.
+inline constexpr std::size_t kAsfMaxBytes = 1u << 20;  ///< an ASF file (CMU's are ~7 kB)
+inline constexpr std::size_t kAmcMaxBytes = 1u << 28;  ///< an AMC file (256 MiB)
+inline constexpr int kAsfMaxBones = 1000;              ///< bones of an ASF skeleton
+inline constexpr int kAmcMaxFrames = 1'000'000;        ///< frames of an AMC file (2.3 h at 120 fps)
+
+/// Parses an Acclaim skeleton and motion into a BvhMotion, so that bvh_pose(), name maps and
+/// retarget() apply unchanged: one joint per bone placed at the bone's START (root first, then the
+/// bones depth-first in `:hierarchy` order), offset = the parent bone's `length · direction` (0 for
+/// bones on the root, whose offset is the root `position`), rotation channels in the order that
+/// makes `axis · R(channels) · axisᵀ = C · M · C⁻¹` (C from the bone's `axis`, M the product of its
+/// dof rotations about fixed axes in dof order), an End Site `length · direction` on leaf bones.
+/// Values are in file length units and degrees; `scale_m` = 0.0254 / `:units length` unless
+/// given. Accepts `:units` (mass, length, angle deg|rad), `:root` (order, axis, position,
+/// orientation), `:bonedata` (id, name, direction, length, axis, dof rx/ry/rz in any order and
+/// subset, limits), `:hierarchy`; AMC `:FULLY-SPECIFIED`, `:DEGREES`/`:RADIANS`, `#` comments,
+/// frames numbered consecutively, every bone with dofs on every frame. Bone translations (`tx ty tz
+/// l` dofs) are refused. LF, CRLF or mixed line endings. Errors read "<source>:<line>: <what>"
+/// naming the value; the sizes in kAsfMax*/kAmcMax* are errors too. Allocation failure is
+/// reported, never thrown.
+Result<BvhMotion> parse_asf_amc(std::string_view asf_text, std::string_view asf_source,
+                                std::string_view amc_text, std::string_view amc_source,
+                                const AsfReadOptions& options = {});
+/// Reads both files (sizes checked before reading) and parses them; the sources are the paths.
+Result<BvhMotion> read_asf_amc(const std::filesystem::path& asf_path,
+                               const std::filesystem::path& amc_path,
+                               const AsfReadOptions& options = {});
+
+/// Options of read_capture().
+struct CaptureReadOptions {
+  BvhReadOptions bvh;              ///< for .bvh files
+  AsfReadOptions asf;              ///< for .amc files
+  std::filesystem::path asf_path;  ///< the skeleton of an .amc; empty = find it (read_capture())
+};
+
+/// The ASF skeleton of an AMC file when none is given: in the AMC's folder, `NN.asf` for
+/// `NN_MM.amc` (CMU), `HDM_xx.asf` for `HDM_xx_….amc` (HDM05), else the only `.asf` there; an
+/// error naming the AMC and asking for `--asf FILE` otherwise.
+Result<std::filesystem::path> find_asf_for_amc(const std::filesystem::path& amc_path);
+
+/// Reads a capture by its extension (case-insensitive): `.bvh` → read_bvh_motion(), `.amc` →
+/// read_asf_amc() with `options.asf_path` or find_asf_for_amc(); anything else is an error.
+Result<BvhMotion> read_capture(const std::filesystem::path& path,
+                               const CaptureReadOptions& options = {});
+
+// ---------------------------------------------------------------------------------------------
 // Name maps and retargeting.
 
 /// A map from BVH joint names to our 15 joints (assets/mocap/*.json, format in sim/README.md).
@@ -115,11 +175,31 @@ struct BvhMap {
 Result<BvhMap> parse_bvh_map(std::string_view json_text, std::string_view source);
 /// Loads a map file.
 Result<BvhMap> load_bvh_map(const std::filesystem::path& path);
-/// A compiled-in map: "cmu" and "daz" (assets/mocap/) and "actionfarm" (our own BVH export);
-/// nullptr for another name.
+/// A compiled-in map: "cmu", "daz", "acclaim" (assets/mocap/) and "actionfarm" (our own BVH
+/// export); nullptr for another name.
 const BvhMap* builtin_bvh_map(std::string_view name);
 /// Names of the compiled-in maps.
 std::span<const std::string_view> builtin_bvh_map_names();
+
+/// Whether `map` fits `motion`: every mapped joint and tip exists, each mapped joint lies below its
+/// parent's, and tips lie below their joints (what retarget() requires of the names).
+bool bvh_map_fits(const BvhMotion& motion, const BvhMap& map);
+
+/// A map inferred from the hierarchy alone (name "inferred"), by topology and rest geometry: the
+/// hips are the first joint with more than one child; the two child subtrees reaching lowest are
+/// the legs and the one reaching highest the spine; the arms are the two other subtrees hanging
+/// from the spine that reach farthest sideways, and the spine joint they hang from is vl5; the
+/// top spine joint with channels is the skull base; hip/knee/ankle and shoulder/elbow/wrist are
+/// the chain joints whose distances best match our segment lengths (coincident joints: the
+/// deepest); the ankle's tip is the next chain joint or its End Site. Left is the side of
+/// `up × forward`, forward from the feet (ankle → tip), unless the names of both chains say the
+/// opposite (left/right, L/R or l/r prefixes and suffixes). Fails, naming what is missing, on a
+/// hierarchy without two legs, a spine and two arms.
+Result<BvhMap> infer_bvh_map(const BvhMotion& motion);
+
+/// The first compiled-in map that fits `motion` (cmu, daz, acclaim, actionfarm), else
+/// infer_bvh_map(): what `--map auto` uses.
+Result<BvhMap> auto_bvh_map(const BvhMotion& motion);
 
 /// What retarget() did besides the angles.
 struct RetargetReport {

@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <system_error>
@@ -63,22 +64,43 @@ Status check_capture_args(const CaptureArgs& a) {
     return fail("--scale", fmt::format("scale = {} m per unit must be > 0", a.scale_m));
   if (a.tpose != "auto" && a.tpose != "skip" && a.tpose != "keep")
     return fail("--tpose", fmt::format("'{}' is not auto, skip or keep", a.tpose));
+  if (!(a.amc_fps > 0) || !std::isfinite(a.amc_fps))
+    return fail("--amc-fps", fmt::format("fps = {} must be > 0", a.amc_fps));
   return Ok{};
+}
+
+bool is_amc(const std::string& file) {
+  std::string ext = fs::path(file).extension().string();
+  for (char& ch : ext)
+    if (ch >= 'A' && ch <= 'Z') ch = static_cast<char>(ch - 'A' + 'a');
+  return ext == ".amc";
 }
 
 Result<Captured> capture(const std::string& file, const CaptureArgs& a, const std::string& action) {
   if (Status s = check_capture_args(a); !s.ok()) return s.error();
-  Result<sim::BvhMap> map = resolve_map(a.map);
-  if (!map.ok()) return map.error();
-  sim::BvhReadOptions ro;
-  ro.scale_m = a.scale_m;
-  ro.first_frame = a.tpose == "skip"   ? sim::FirstFrame::kSkip
-                   : a.tpose == "keep" ? sim::FirstFrame::kKeep
-                                       : sim::FirstFrame::kAuto;
+  std::optional<sim::BvhMap> named;
+  if (a.map != "auto") {
+    Result<sim::BvhMap> map = resolve_map(a.map);
+    if (!map.ok()) return map.error();
+    named = std::move(map).value();
+  }
+  if (!a.asf.empty() && !is_amc(file))
+    return fail("--asf",
+                fmt::format("'{}' is a skeleton for an .amc file; {} is not one", a.asf, file));
+  sim::CaptureReadOptions ro;
+  ro.bvh.scale_m = a.scale_m;
+  ro.bvh.first_frame = a.tpose == "skip"   ? sim::FirstFrame::kSkip
+                       : a.tpose == "keep" ? sim::FirstFrame::kKeep
+                                           : sim::FirstFrame::kAuto;
+  ro.asf.scale_m = a.scale_m;
+  ro.asf.fps = a.amc_fps;
+  ro.asf_path = a.asf;
   std::error_code ec;
-  if (!fs::is_regular_file(file, ec)) return fail(file, "no such file (the BVH to import)");
-  Result<sim::BvhMotion> motion = sim::read_bvh_motion(file, ro);
+  if (!fs::is_regular_file(file, ec)) return fail(file, "no such file (the capture to import)");
+  Result<sim::BvhMotion> motion = sim::read_capture(file, ro);
   if (!motion.ok()) return motion.error();
+  Result<sim::BvhMap> map = named ? Result<sim::BvhMap>(*named) : sim::auto_bvh_map(*motion);
+  if (!map.ok()) return map.error();
   Result<sim::Retargeted> rt = sim::retarget(*motion, *map, action);
   if (!rt.ok()) return rt.error();
   sim::SegmentOptions so;
@@ -101,10 +123,18 @@ std::string summary(const std::string& file, const Captured& c) {
 }
 
 void add_capture_options(CLI::App& cmd, CaptureArgs& a) {
-  cmd.add_option("--map", a.map, "BVH name map: cmu, daz, actionfarm or a map JSON file")
+  cmd.add_option("--map", a.map,
+                 "Name map: auto (the built-in map that fits, else inferred from the hierarchy), "
+                 "cmu, daz, acclaim, actionfarm or a map JSON file")
       ->capture_default_str();
-  cmd.add_option("--scale", a.scale_m, "Metres per BVH unit (default: detected from the height)");
-  cmd.add_option("--tpose", a.tpose, "Inserted T-pose first frame: auto, skip or keep")
+  cmd.add_option("--scale", a.scale_m,
+                 "Metres per file unit (default: BVH detected from the height, ASF from :units)");
+  cmd.add_option("--tpose", a.tpose, "Inserted T-pose first frame of a BVH: auto, skip or keep")
+      ->capture_default_str();
+  cmd.add_option("--asf", a.asf,
+                 "ASF skeleton of an .amc file (default: NN.asf, HDM_xx.asf or the only .asf "
+                 "beside it)");
+  cmd.add_option("--amc-fps", a.amc_fps, "Frame rate of an .amc file (AMC states none)")
       ->capture_default_str();
   cmd.add_option("--cutoff", a.cutoff_hz, "Zero-phase low-pass cutoff for segmentation, Hz")
       ->capture_default_str();
@@ -135,9 +165,11 @@ Result<sim::Database> load_captured(const std::string& flag, const std::string& 
 CLI::App* add_import_bvh(CLI::App& app, ImportArgs& a) {
   CLI::App* cmd = app.add_subcommand(
       "import-bvh",
-      "Read a motion-capture BVH, retarget it onto the 22-DOF model, cut every DOF into "
+      "Read a motion capture (BVH, or ASF/AMC), retarget it onto the 22-DOF model, cut every DOF "
+      "into "
       "actionlets at its zero-velocity points, fit Eq. 1 and write them as action units");
-  cmd->add_option("file", a.file, "BVH file")->required();
+  cmd->add_option("file", a.file, "Capture file: .bvh, or .amc (with --asf or its .asf beside it)")
+      ->required();
   cmd->add_option("--action", a.action, "Name of the captured action (e.g. walk)")->required();
   cmd->add_option("--out", a.out, "Action database JSON to write")->required();
   cmd->add_option("--prefix", a.prefix, "Unit name prefix (default: <action>_<map>)");
@@ -204,7 +236,8 @@ void add_motion_options(CLI::App& motion, MotionArgs& a) {
                                 "actionlets also join mutation",
                                 kDefaultCaptured));
   motion.add_option("--from-bvh", a.from_bvh,
-                    "Retarget and fit this BVH; --out/--bvh write the capture, --plot compares "
+                    "Retarget and fit this capture (.bvh or .amc); --out/--bvh write it, --plot "
+                    "compares "
                     "captured and re-synthesised angles");
   add_capture_options(motion, a.capture);
 }

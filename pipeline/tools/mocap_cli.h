@@ -14,11 +14,15 @@
 
 namespace farm::mocap_cli {
 
-/// Options shared by import-bvh and motion --from-bvh: how the BVH is read and cut.
+/// Options shared by import-bvh and motion --from-bvh: how the capture (.bvh, or .amc with its
+/// .asf) is read and cut.
 struct CaptureArgs {
-  std::string map = "cmu";     ///< built-in map name (cmu, daz, actionfarm) or a map file
-  double scale_m = 0.0;        ///< metres per unit; 0 detects it
-  std::string tpose = "auto";  ///< first frame: auto, skip, keep
+  std::string map =
+      "auto";            ///< auto, a built-in map name (cmu, daz, acclaim, actionfarm) or a file
+  double scale_m = 0.0;  ///< metres per unit; 0 detects it (BVH) or takes the ASF's units
+  std::string tpose = "auto";  ///< first frame of a BVH: auto, skip, keep
+  std::string asf;             ///< the ASF skeleton of an .amc; empty = found beside it
+  double amc_fps = 120.0;      ///< frame rate of an .amc (AMC files state none)
   double cutoff_hz = 6.0;
   double dead_band_deg = 2.0;
 };
@@ -42,7 +46,7 @@ int run_import_bvh(const ImportArgs& args);
 struct MotionArgs {
   std::string source = "authored";  ///< where --action is looked up: authored or captured
   std::string captured;  ///< captured database file or directory (default assets/actions/captured)
-  std::string from_bvh;  ///< retarget and fit this BVH instead of simulating
+  std::string from_bvh;  ///< retarget and fit this capture (.bvh or .amc) instead of simulating
   CaptureArgs capture;
 };
 

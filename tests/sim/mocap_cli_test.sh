@@ -44,6 +44,57 @@ expect_error 2 "--source: 'recorded'" motion --action walk --source recorded --o
 expect_error 2 "--captured: '$work/nothing' does not exist" motion --action walk --source captured --captured "$work/nothing" --out "$work/x.json"
 expect_error 2 "--from-bvh: give at least one of" motion --from-bvh "$work/wave.bvh" --map actionfarm
 
+# --map auto (the default) picks the built-in map that fits.
+"$bin" import-bvh "$work/wave.bvh" --action wave_auto --out "$work/wave_auto.json" >"$work/log" &&
+  grep -q "map 'actionfarm'" "$work/log" && ok || bad "--map auto did not pick actionfarm: $(cat "$work/log")"
+rm -f "$work/wave_auto.json" "$work/log"
+
+# ASF/AMC: a bad AMC names its line and the value; an AMC without a findable ASF asks for --asf.
+mkdir -p "$work/acclaim"
+printf ':units
+  length 0.45
+:root
+  order TX TY TZ RX RY RZ
+  axis XYZ
+:bonedata
+  begin
+    name a
+    direction 0 1 0
+    length 2
+    axis 0 0 0 XYZ
+    dof rx
+  end
+:hierarchy
+  begin
+    root a
+  end
+' >"$work/acclaim/07.asf"
+printf ':DEGREES
+1
+root 0 0 0 0 0 0
+c 10
+' >"$work/acclaim/07_01.amc"
+expect_error 2 "07_01.amc:4: unknown bone 'c'" import-bvh "$work/acclaim/07_01.amc" --action x --out "$work/x.json"
+cp "$work/acclaim/07_01.amc" "$work/lonely.amc"
+expect_error 2 "give it with --asf FILE" import-bvh "$work/lonely.amc" --action x --out "$work/x.json"
+expect_error 2 "--asf: '$work/acclaim/07.asf' is a skeleton for an .amc file" import-bvh "$work/wave.bvh" --asf "$work/acclaim/07.asf" --action x --out "$work/x.json"
+expect_error 2 "--amc-fps: fps = 0" import-bvh "$work/lonely.amc" --amc-fps 0 --action x --out "$work/x.json"
+rm -rf "$work/acclaim" "$work/lonely.amc"
+
+run_amc="$2/mocap-dev/run/127_03.amc"
+if [ -f "$run_amc" ]; then
+  "$bin" import-bvh "$run_amc" --action run --out "$work/run_acclaim.json" >"$work/log" &&
+    ok || bad "import-bvh 127_03.amc failed"
+  grep -q "map 'acclaim'" "$work/log" && ok || bad "AMC not read with the acclaim map: $(cat "$work/log")"
+  grep -q "332 frames at 120 fps" "$work/log" && ok || bad "AMC frames or rate: $(cat "$work/log")"
+  grep -q '"name": "run_acclaim_l_leg"' "$work/run_acclaim.json" && ok || bad "AMC unit names"
+  "$bin" motion --from-bvh "$run_amc" --amc-fps 60 --asf "$2/mocap-dev/run/127.asf" --plot "$work/run.png" \
+    >"$work/log" && grep -q "332 frames at 60 fps" "$work/log" && ok || bad "motion --from-bvh AMC --amc-fps: $(cat "$work/log")"
+  rm -f "$work/run_acclaim.json" "$work/run.png" "$work/log"
+else
+  echo "SKIP: $run_amc is absent (../shared/mocap-dev)"
+fi
+
 if [ -f "$walk" ]; then
   "$bin" import-bvh "$walk" --map cmu --action walk --out "$work/walk_cmu.json" >"$work/log" && ok || bad "import-bvh walk.bvh failed"
   grep -q "inserted T-pose skipped" "$work/log" && ok || bad "T-pose not reported: $(cat "$work/log")"

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <mutex>
 #include <span>
 #include <string_view>
@@ -840,6 +841,129 @@ Status plot_panels(std::span<const BarPanel> panels, const std::string& title,
     gr.Puts(mglPoint(0.5 * (x0 + x1), 1.04 * top, 0.0), mgl_text(p.title).c_str(), ":C", -1);
     if (!p.x_label.empty() && names.empty()) gr.Label('x', mgl_text(p.x_label).c_str(), 0);
   }
+  return write_png(gr, png, "plot: " + title);
+}
+
+}  // namespace farm::pipeline
+
+namespace farm::pipeline {
+
+Status plot_ranges(const RangePlot& plot, const std::filesystem::path& png) {
+  if (Status s = check_target(png); !s.ok()) return s;
+  const std::size_t n = plot.categories.size();
+  if (n == 0) return fail(png.string(), "no categories");
+  if (plot.series.empty()) return fail(png.string(), "no series");
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (const RangeSeries& s : plot.series) {
+    if (s.lo.size() != n || s.mid.size() != n || s.hi.size() != n)
+      return fail(png.string(), fmt::format("series '{}': {}/{}/{} values for {} categories",
+                                            s.label, s.lo.size(), s.mid.size(), s.hi.size(), n));
+    for (std::size_t i = 0; i < n; ++i)
+      for (double v : {s.lo[i], s.mid[i], s.hi[i]})
+        if (std::isfinite(v)) lo = std::min(lo, v), hi = std::max(hi, v);
+  }
+  if (!(lo <= hi)) lo = 0.0, hi = 1.0;
+  const Range y = padded(std::min(lo, 0.0), hi);
+  constexpr int kWidthPx = 1400, kHeightPx = 560;
+  constexpr double kHeaderPx = 50, kLeftPx = 90, kRightPx = 30, kBottomPx = 90, kTopPx = 40;
+  std::lock_guard<std::mutex> lock(mathgl_mutex());
+  quiet_mathgl();
+  mglGraph gr(0, kWidthPx, kHeightPx);
+  gr.Clf('w');
+  header(gr, PixelBox{0.0, 0.0, double(kWidthPx), kHeaderPx}, kWidthPx, kHeightPx,
+         1.3 * kSheetTextPx, plot.title);
+  const PixelBox box{kLeftPx, kHeaderPx + kTopPx, kWidthPx - kRightPx, kHeightPx - kBottomPx};
+  place_box(gr, box, kWidthPx, kHeightPx, kSheetTextPx);
+  const double x1 = static_cast<double>(n);
+  gr.SetRanges(0.0, x1, y.lo, y.hi, -1.0, 1.0);
+  // Category bands alternate so that each action's pair reads as one group.
+  for (std::size_t i = 0; i < n; i += 2)
+    band(gr, static_cast<double>(i), static_cast<double>(i) + 1.0, y, "{xF2F2F2}");
+  const double m = static_cast<double>(plot.series.size());
+  const double slot = 0.8 / m;
+  for (std::size_t k = 0; k < plot.series.size(); ++k) {
+    const RangeSeries& s = plot.series[k];
+    // Legend: a coloured bar by name in the free band above the box.
+    const double lx = x1 * (0.70 + 0.15 * static_cast<double>(k));
+    const double ly = y.hi + (y.hi - y.lo) * 0.04;
+    gr.Face(mglPoint(lx, ly, 0.0), mglPoint(lx + 0.02 * x1, ly, 0.0),
+            mglPoint(lx, ly + (y.hi - y.lo) * 0.035, 0.0),
+            mglPoint(lx + 0.02 * x1, ly + (y.hi - y.lo) * 0.035, 0.0), s.colour.c_str());
+    gr.Puts(mglPoint(lx + 0.025 * x1, ly + (y.hi - y.lo) * 0.017, 0.0), mgl_text(s.label).c_str(),
+            ":L", -1);
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!std::isfinite(s.lo[i]) || !std::isfinite(s.hi[i])) continue;
+      const double a = static_cast<double>(i) + 0.1 + slot * static_cast<double>(k) + 0.1 * slot;
+      const double b = a + 0.8 * slot;
+      double l = s.lo[i], h = s.hi[i];
+      if (h - l < 0.004 * (y.hi - y.lo)) {  // a zero-width range still shows
+        const double c = 0.5 * (l + h);
+        l = c - 0.002 * (y.hi - y.lo);
+        h = c + 0.002 * (y.hi - y.lo);
+      }
+      gr.Face(mglPoint(a, l, 0.0), mglPoint(b, l, 0.0), mglPoint(a, h, 0.0), mglPoint(b, h, 0.0),
+              s.colour.c_str());
+      if (std::isfinite(s.mid[i]))
+        gr.Line(mglPoint(a - 0.02 * slot, s.mid[i], 0.2), mglPoint(b + 0.02 * slot, s.mid[i], 0.2),
+                "k3");
+    }
+  }
+  gr.Box("{x707070}", false);
+  gr.Axis("y");
+  if (!plot.y_label.empty()) gr.Label('y', mgl_text(plot.y_label).c_str(), 0, kYLabelOpt);
+  const bool stagger = n > 8;
+  for (std::size_t i = 0; i < n; ++i)
+    gr.Puts(mglPoint(static_cast<double>(i) + 0.5,
+                     y.lo - (y.hi - y.lo) * (stagger && i % 2 == 1 ? 0.13 : 0.06), 0.0),
+            mgl_text(plot.categories[i]).c_str(), ":C", -1);
+  return write_png(gr, png, "plot: " + plot.title);
+}
+
+Status plot_matrix(const std::string& title, std::span<const std::string> rows,
+                   std::span<const std::string> cols, std::span<const int> counts,
+                   const std::filesystem::path& png) {
+  if (Status s = check_target(png); !s.ok()) return s;
+  if (rows.empty() || cols.empty()) return fail(png.string(), "no rows or columns");
+  if (counts.size() != rows.size() * cols.size())
+    return fail(png.string(), fmt::format("{} counts for {} × {} cells", counts.size(), rows.size(),
+                                          cols.size()));
+  const double nr = static_cast<double>(rows.size()), nc = static_cast<double>(cols.size());
+  constexpr double kCellPx = 64, kHeaderPx = 50, kLeftPx = 150, kBottomPx = 110, kPadPx = 30;
+  const int width_px = static_cast<int>(std::max(700.0, kLeftPx + nc * kCellPx + kPadPx));
+  const int height_px = static_cast<int>(kHeaderPx + nr * kCellPx + kBottomPx);
+  std::lock_guard<std::mutex> lock(mathgl_mutex());
+  quiet_mathgl();
+  mglGraph gr(0, width_px, height_px);
+  gr.Clf('w');
+  header(gr, PixelBox{0.0, 0.0, double(width_px), kHeaderPx}, width_px, height_px,
+         1.3 * kSheetTextPx, title);
+  const PixelBox box{kLeftPx, kHeaderPx, kLeftPx + nc * kCellPx, kHeaderPx + nr * kCellPx};
+  place_box(gr, box, width_px, height_px, kSheetTextPx);
+  gr.SetRanges(0.0, nc, 0.0, nr, -1.0, 1.0);
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    int total = 0;
+    for (std::size_t c = 0; c < cols.size(); ++c) total += counts[r * cols.size() + c];
+    const double y0 = nr - static_cast<double>(r) - 1.0;  // first row on top
+    for (std::size_t c = 0; c < cols.size(); ++c) {
+      const int v = counts[r * cols.size() + c];
+      const double share = total > 0 ? double(v) / total : 0.0;
+      // White to a deep blue by the share of the row.
+      auto ch = [&](int full) { return static_cast<int>(std::lround(255 + (full - 255) * share)); };
+      const std::string fill = fmt::format("{{x{:02X}{:02X}{:02X}}}", ch(0x21), ch(0x5B), ch(0xA8));
+      const double x0 = static_cast<double>(c);
+      gr.Face(mglPoint(x0, y0, 0.0), mglPoint(x0 + 1.0, y0, 0.0), mglPoint(x0, y0 + 1.0, 0.0),
+              mglPoint(x0 + 1.0, y0 + 1.0, 0.0), fill.c_str());
+      gr.Puts(mglPoint(x0 + 0.5, y0 + 0.5, 0.5), fmt::format("{}", v).c_str(),
+              share > 0.5 ? "w:C" : "k:C", -1);
+    }
+    gr.Puts(mglPoint(-0.08, y0 + 0.5, 0.0), mgl_text(rows[r]).c_str(), ":R", -1);
+  }
+  for (std::size_t c = 0; c < cols.size(); ++c)
+    gr.Puts(
+        mglPoint(static_cast<double>(c) + 0.5, cols.size() > 6 && c % 2 == 1 ? -0.55 : -0.25, 0.0),
+        mgl_text(cols[c]).c_str(), ":C", -1);
+  gr.Puts(mglPoint(0.5 * nc, -0.95, 0.0), "predicted", ":C", -1);
+  gr.Box("{x707070}", false);
   return write_png(gr, png, "plot: " + title);
 }
 

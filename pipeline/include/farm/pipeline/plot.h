@@ -89,4 +89,35 @@ struct BarPanel {
 /// unwritable target; the error names `png`.
 Status plot_panels(std::span<const BarPanel> panels, const std::string& title,
                    const std::filesystem::path& png);
+
+/// One series of plot_ranges(): per category a range [lo, hi] drawn as a bar and a marker at
+/// `mid` (NaN in all three: nothing drawn for that category).
+struct RangeSeries {
+  std::string label;        ///< legend entry
+  std::string colour;       ///< MathGL colour, e.g. "{x4C72B0}"
+  std::vector<double> lo;   ///< one per category
+  std::vector<double> mid;  ///< one per category
+  std::vector<double> hi;   ///< one per category
+};
+
+/// A range chart: categories along x, the series side by side in each category.
+struct RangePlot {
+  std::string title;
+  std::string y_label;
+  std::vector<std::string> categories;
+  std::vector<RangeSeries> series;
+};
+
+/// Draws `plot` (1400 × 560 px) and writes it atomically. Fails on no categories, no series, a
+/// series whose sizes differ from the categories', or an unwritable target; the error names `png`.
+/// Thread-safe (MathGL use is serialised).
+Status plot_ranges(const RangePlot& plot, const std::filesystem::path& png);
+
+/// A confusion matrix: `counts` (rows × cols, row-major: true class by row, predicted by column)
+/// as cells shaded by their share of the row, each with its count, row and column names on the
+/// axes. Written atomically. Fails on empty names, a size mismatch, or an unwritable target; the
+/// error names `png`. Thread-safe (MathGL use is serialised).
+Status plot_matrix(const std::string& title, std::span<const std::string> rows,
+                   std::span<const std::string> cols, std::span<const int> counts,
+                   const std::filesystem::path& png);
 }  // namespace farm::pipeline

@@ -2,7 +2,7 @@ find_package(TBB CONFIG REQUIRED)
 find_package(MathGL2 CONFIG REQUIRED)
 find_package(valijson CONFIG REQUIRED)
 find_package(OpenSSL REQUIRED)
-find_package(OpenCV CONFIG REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+find_package(OpenCV CONFIG REQUIRED COMPONENTS core imgproc imgcodecs videoio ml)
 
 # The default corpus spec and its JSON Schema are compiled in, so `actionfarm farm` runs anywhere.
 set(FARM_EMBEDDED)
@@ -28,14 +28,14 @@ if(NOT git_rc EQUAL 0)
 endif()
 
 add_library(farm_pipeline src/plot.cpp src/camera_spec.cpp src/bridge.cpp src/render_bridge.cpp
-                          src/render_command.cpp src/corpus.cpp src/farm.cpp src/cluster.cpp src/video.cpp src/preview.cpp
+                          src/render_command.cpp src/corpus.cpp src/farm.cpp src/cluster.cpp src/video.cpp src/preview.cpp src/realism.cpp
                           ${FARM_EMBEDDED})
 add_library(farm::pipeline ALIAS farm_pipeline)
 target_include_directories(farm_pipeline PUBLIC include)
 target_link_libraries(farm_pipeline PUBLIC farm::sim farm::camera farm::skin farm::render
                               PRIVATE mgl TBB::tbb nlohmann_json::nlohmann_json fmt::fmt valijson
                                       OpenSSL::Crypto opencv_core opencv_imgproc opencv_imgcodecs
-                                      opencv_videoio
+                                      opencv_videoio opencv_ml
                                       farm_warnings)
 set_source_files_properties(src/farm.cpp PROPERTIES COMPILE_DEFINITIONS
                             FARM_GIT_REVISION="${FARM_GIT_REVISION}")

@@ -5,7 +5,8 @@ add_executable(pipeline_tests
   farm_test.cpp
   video_test.cpp
   preview_test.cpp
-  flow_qa_test.cpp)
+  flow_qa_test.cpp
+  realism_test.cpp)
 target_link_libraries(pipeline_tests PRIVATE farm::pipeline farm::sim farm::render GTest::gtest_main
                                              nlohmann_json::nlohmann_json fmt::fmt opencv_core
                                              opencv_calib3d opencv_imgcodecs farm_warnings)

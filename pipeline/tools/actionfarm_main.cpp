@@ -24,6 +24,7 @@
 #include <farm/pipeline/cluster.h>
 #include <farm/pipeline/farm.h>
 #include <farm/pipeline/plot.h>
+#include <farm/pipeline/realism.h>
 #include <farm/pipeline/render_command.h>
 #include <farm/sim/bvh.h>
 #include <farm/sim/clip.h>
@@ -837,6 +838,33 @@ int main(int argc, char** argv) {
   status->add_flag("--json", status_json, "One JSON object instead of text");
   status->add_flag("--verify", status_verify, "Hash every finished clip's files (slow)");
 
+  pipeline::RealismOptions ro;
+  std::string ro_real, ro_spans, ro_dataset, ro_out = ro.out_dir.string();
+  CLI::App* realism = app.add_subcommand(
+      "realism",
+      "How realistic the motion is: per-action statistics of synthetic vs real captures and a "
+      "sim->real score (a classifier trained on synthetic windows, tested on real ones)");
+  realism->add_option("--real", ro_real, "Folder of captures, one subfolder per action")
+      ->required();
+  realism->add_option("--spans", ro_spans,
+                      "Spans of the action inside each capture (actionfarm.realism_spans JSON)");
+  realism->add_option("--dataset", ro_dataset,
+                      "A farm dataset folder as the synthetic side (default: simulate the "
+                      "vocabulary)");
+  realism
+      ->add_option(
+          "--clips-per-action", ro.clips_per_action,
+          fmt::format("Simulated clips per action (1..{})", pipeline::kRealismMaxClipsPerAction))
+      ->capture_default_str();
+  realism->add_option("--seed", ro.seed, "Seed of the simulated clips and the classifier")
+      ->capture_default_str();
+  realism
+      ->add_option("--window-s", ro.window_s,
+                   fmt::format("Window length, seconds ({}..{}); stride half a window",
+                               pipeline::kRealismMinWindowS, pipeline::kRealismMaxWindowS))
+      ->capture_default_str();
+  realism->add_option("--out", ro_out, "Report folder")->capture_default_str();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -844,6 +872,27 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : kExitBadInput;
   }
   if (*actions) return run_actions(actions_db, list_units);
+  if (*realism) {
+    ro.real_dir = ro_real;
+    ro.spans_file = ro_spans;
+    ro.dataset_dir = ro_dataset;
+    ro.out_dir = ro_out;
+    Result<pipeline::RealismReport> r = pipeline::run_realism(ro);
+    if (!r.ok()) return report(r.error());
+    int flagged = 0;
+    for (const pipeline::StatComparison& c : r->comparisons) flagged += c.flagged ? 1 : 0;
+    int real_windows = 0;
+    for (const auto& [a, n] : r->real_windows) real_windows += n;
+    std::printf("realism: %zu classes, %d real windows, %zu file(s) skipped\n", r->classes.size(),
+                real_windows, r->skipped.size());
+    std::printf("realism: sim->real macro recall %.3f (chance %.3f), accuracy %.3f\n",
+                r->macro_recall, 1.0 / static_cast<double>(r->classes.size()), r->accuracy);
+    for (const std::string& c : r->classes)
+      std::printf("  %-16s recall %.3f\n", c.c_str(), r->recall.at(c));
+    std::printf("realism: %d action statistics outside the real p10-p90 -> %s/realism.md\n",
+                flagged, ro_out.c_str());
+    return kExitOk;
+  }
   if (*import_bvh) return mocap_cli::run_import_bvh(import_args);
   if (*cameras) return run_cameras(ca);
   if (*humanoid) return run_make_humanoid(ha);

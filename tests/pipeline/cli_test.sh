@@ -218,6 +218,34 @@ expect_error 2 "another spec" farm --out "$work/farm_ref"
 printf '{"format": "actionfarm.corpus", "version": 1, "seed": 1, "render": {"spp": 0}}' >"$work/bad_spec.json"
 expect_error 2 "bad_spec.json: does not match the corpus schema: /render/spp" farm --spec "$work/bad_spec.json" --out "$work/f"
 expect_error 2 "no_spec.json" farm --spec "$work/no_spec.json" --out "$work/f"
+# realism: our own BVH exports laid out like a capture folder, a small report, and its errors.
+mkdir -p "$work/real/walk" "$work/real/squat" "$work/real/not_an_action"
+"$bin" motion --action walk --mutate --seed 501 --out "$work/rw.json" --bvh "$work/real/walk/w1.bvh" >/dev/null
+"$bin" motion --action squat --mutate --seed 502 --out "$work/rs.json" --bvh "$work/real/squat/s1.bvh" >/dev/null
+rm -f "$work/rw.json" "$work/rs.json"
+if out=$("$bin" realism --real "$work/real" --clips-per-action 3 --out "$work/rl"); then
+  for f in realism.json realism.md confusion.png stat_speed_m_s.png stat_cadence_steps_min.png; do
+    [ -s "$work/rl/$f" ] && ok || bad "realism: $f missing"
+  done
+  printf '%s\n' "$out" | grep -q 'macro recall' && ok || bad "realism summary lacks the macro recall"
+  grep -q '"format": "actionfarm.realism"' "$work/rl/realism.json" && ok || bad "realism.json format"
+  grep -q '"not_an_action/"' "$work/rl/realism.json" && ok || bad "unknown action folder not reported"
+  ls -a "$work/rl" | grep -q tmp && bad "realism left its staging folder" || ok
+else
+  bad "realism failed"
+fi
+rm -rf "$work/rl"
+expect_error 2 "--real" realism --real "$work/no_such_dir" --out "$work/rl"
+expect_error 2 "--clips-per-action" realism --real "$work/real" --clips-per-action 0 --out "$work/rl"
+expect_error 2 "--window-s" realism --real "$work/real" --window-s 100 --out "$work/rl"
+printf '{"format": "actionfarm.realism_spans", "version": 1, "spans": {"walk/w1.bvh": [[2, 1]]}}' >"$work/spans_bad.json"
+expect_error 2 "spans_bad.json: spans.walk/w1.bvh[0]" realism --real "$work/real" --spans "$work/spans_bad.json" --out "$work/rl"
+printf '{"format": "actionfarm.realism_spans", "version": 1, "spans": {"walk/nope.bvh": [[0, 1]]}}' >"$work/spans_key.json"
+expect_error 2 "no capture 'walk/nope.bvh'" realism --real "$work/real" --spans "$work/spans_key.json" --out "$work/rl"
+printf 'HIERARCHY\nROOT x\n' >"$work/real/walk/broken.bvh"
+expect_error 2 "broken.bvh" realism --real "$work/real" --out "$work/rl"
+rm -rf "$work/real" "$work/spans_bad.json" "$work/spans_key.json"
+
 if [ "$(id -u)" != 0 ]; then
   mkdir "$work/ro" && chmod a-w "$work/ro"
   expect_error 2 "not writable" motion --action walk --out "$work/ro/x.json"

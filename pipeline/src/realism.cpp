@@ -34,7 +34,6 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr std::string_view kNotSupportedYet = "is not supported yet";
 
 // Joint indices of the 15-joint model (sim/README.md).
 enum J : int {
@@ -428,28 +427,17 @@ std::vector<float> window_features(const JointTrack& track, int begin, int end) 
 }
 
 Result<sim::Clip> load_real_clip(const std::filesystem::path& path) {
-  const std::string ext = path.extension().string();
-  if (ext == ".amc" || ext == ".AMC")
-    return fail(path.string(),
-                fmt::format("ASF/AMC {} (the ASF/AMC reader lands separately)", kNotSupportedYet));
-  if (ext != ".bvh" && ext != ".BVH")
-    return fail(path.string(), fmt::format("'{}' files {}", ext, kNotSupportedYet));
-  Result<sim::BvhMotion> motion = sim::read_bvh_motion(path);
+  Result<sim::BvhMotion> motion = sim::read_capture(path);
   if (!motion.ok()) return motion.error();
   if (motion->frames < 2) return fail(path.string(), "fewer than 2 frames");
   if (motion->frames / motion->fps > kRealismMaxClipS)
     return fail(path.string(), fmt::format("{:.1f} s is longer than the {} s limit",
                                            motion->frames / motion->fps, kRealismMaxClipS));
-  std::string tried;
-  for (std::string_view name : {"daz", "cmu", "actionfarm"}) {
-    const sim::BvhMap* map = sim::builtin_bvh_map(name);
-    if (map == nullptr) continue;
-    Result<sim::Retargeted> r =
-        sim::retarget(*motion, *map, path.parent_path().filename().string());
-    if (r.ok()) return std::move(r->clip);
-    tried += fmt::format("; map {}: {}", name, r.error().what());
-  }
-  return fail(path.string(), "no built-in map fits" + tried);
+  Result<sim::BvhMap> map = sim::auto_bvh_map(*motion);
+  if (!map.ok()) return map.error();
+  Result<sim::Retargeted> r = sim::retarget(*motion, *map, path.parent_path().filename().string());
+  if (!r.ok()) return r.error();
+  return std::move(r->clip);
 }
 
 Result<RealismSpans> parse_realism_spans(std::string_view text, std::string_view source) {
@@ -545,14 +533,18 @@ struct Capture {
   std::string status = "used";
 };
 
-// The sim side from the built-in vocabulary: N mutated clips per action, made the way the farm
+const sim::Database& vocabulary(const RealismOptions& o) {
+  return o.database != nullptr ? *o.database : sim::builtin_database();
+}
+
+// The sim side from the vocabulary: N mutated clips per action, made the way the farm
 // makes a mutated clip (pipeline/src/farm.cpp, build_clip_action and Farm::render_clip): the
 // motion mutated with hash_mix(clip seed, kMotion, 0), compiled at 30 fps for a body height drawn
 // from the default spec's distribution with hash_mix(clip seed, kBody).
 Result<Side> simulate_side(const RealismOptions& o, int len, const std::vector<std::string>& only) {
   Result<CorpusSpec> spec = detail::load_spec("");
   if (!spec.ok()) return spec.error();
-  const sim::Database& db = sim::builtin_database();
+  const sim::Database& db = vocabulary(o);
   const std::vector<std::string> names = db.action_names();
   Side side;
   for (std::size_t a = 0; a < names.size(); ++a) {
@@ -585,7 +577,7 @@ Result<Side> simulate_side(const RealismOptions& o, int len, const std::vector<s
 
 // A farm dataset: DIR/clips/<id>/labels.json, each run of frames with one action label (not
 // "transition") a track, resampled to 30 fps.
-Result<Side> dataset_side(const fs::path& dir, int len) {
+Result<Side> dataset_side(const fs::path& dir, const sim::Database& db, int len) {
   std::error_code ec;
   const fs::path clips = dir / "clips";
   if (!fs::is_directory(clips, ec))
@@ -600,7 +592,6 @@ Result<Side> dataset_side(const fs::path& dir, int len) {
   }
   std::sort(files.begin(), files.end());
   if (files.empty()) return fail("--dataset", fmt::format("'{}' has no clips", dir.string()));
-  const sim::Database& db = sim::builtin_database();
   Side side;
   for (const fs::path& f : files) {
     Result<json> jr = detail::read_json(f);
@@ -676,7 +667,7 @@ Result<Side> real_side(const RealismOptions& o, const RealismSpans* spans, int l
   std::error_code ec;
   if (!fs::is_directory(o.real_dir, ec))
     return fail("--real", fmt::format("'{}' is not a directory", o.real_dir.string()));
-  const sim::Database& db = sim::builtin_database();
+  const sim::Database& db = vocabulary(o);
   std::vector<fs::path> folders;
   for (const fs::directory_entry& e : fs::directory_iterator(o.real_dir, ec))
     if (e.is_directory(ec)) folders.push_back(e.path());
@@ -701,13 +692,7 @@ Result<Side> real_side(const RealismOptions& o, const RealismSpans* spans, int l
       cap.action = action;
       keys.insert(cap.key);
       Result<sim::Clip> clip = load_real_clip(f);
-      if (!clip.ok()) {
-        if (clip.error().message.find(kNotSupportedYet) == std::string::npos) return clip.error();
-        cap.status = "skipped: " + clip.error().message;
-        skipped.emplace_back(cap.key, clip.error().message);
-        captures.push_back(cap);
-        continue;
-      }
+      if (!clip.ok()) return clip.error();
       side.tracks.push_back(track_from_clip(*clip, action, cap.key, kRealismFps));
       const int t = static_cast<int>(side.tracks.size()) - 1;
       const JointTrack& tr = side.tracks.back();
@@ -790,8 +775,8 @@ Result<RealismReport> run_realism(const RealismOptions& o) {
   if (!real.ok()) return real.error();
   if (real->windows.empty())
     return fail("--real", fmt::format("no usable capture windows in '{}'", o.real_dir.string()));
-  Result<Side> ours =
-      o.dataset_dir.empty() ? simulate_side(o, len, {}) : dataset_side(o.dataset_dir, len);
+  Result<Side> ours = o.dataset_dir.empty() ? simulate_side(o, len, {})
+                                            : dataset_side(o.dataset_dir, vocabulary(o), len);
   if (!ours.ok()) return ours.error();
   if (ours->windows.empty()) return fail("--dataset", "no synthetic windows");
 
@@ -816,7 +801,7 @@ Result<RealismReport> run_realism(const RealismOptions& o) {
 
   // Actions in vocabulary order.
   std::vector<std::string> actions;
-  for (const std::string& a : sim::builtin_database().action_names())
+  for (const std::string& a : vocabulary(o).action_names())
     if (rep.ours_windows.count(a) || rep.real_windows.count(a)) actions.push_back(a);
   for (const std::string& a : actions)
     if (rep.real_windows.count(a) && rep.ours_windows.count(a)) rep.classes.push_back(a);

@@ -839,7 +839,7 @@ int main(int argc, char** argv) {
   status->add_flag("--verify", status_verify, "Hash every finished clip's files (slow)");
 
   pipeline::RealismOptions ro;
-  std::string ro_real, ro_spans, ro_dataset, ro_out = ro.out_dir.string();
+  std::string ro_real, ro_spans, ro_dataset, ro_db, ro_out = ro.out_dir.string();
   CLI::App* realism = app.add_subcommand(
       "realism",
       "How realistic the motion is: per-action statistics of synthetic vs real captures and a "
@@ -863,6 +863,7 @@ int main(int argc, char** argv) {
                    fmt::format("Window length, seconds ({}..{}); stride half a window",
                                pipeline::kRealismMinWindowS, pipeline::kRealismMaxWindowS))
       ->capture_default_str();
+  realism->add_option("--db", ro_db, "Action database file or directory (default: built in)");
   realism->add_option("--out", ro_out, "Report folder")->capture_default_str();
 
   try {
@@ -877,6 +878,16 @@ int main(int argc, char** argv) {
     ro.spans_file = ro_spans;
     ro.dataset_dir = ro_dataset;
     ro.out_dir = ro_out;
+    sim::Database ro_database;
+    if (!ro_db.empty()) {
+      Result<sim::Database> d = sim::load_database(ro_db);
+      if (!d.ok()) {
+        std::fprintf(stderr, "actionfarm: %s\n", d.error().what().c_str());
+        return kExitBadInput;
+      }
+      ro_database = std::move(d).value();
+      ro.database = &ro_database;
+    }
     Result<pipeline::RealismReport> r = pipeline::run_realism(ro);
     if (!r.ok()) return report(r.error());
     int flagged = 0;

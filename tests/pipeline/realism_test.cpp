@@ -173,10 +173,10 @@ TEST(RealismSpans, ParsesAndRejects) {
   }
 }
 
-TEST(RealismCapture, AmcIsSkippedAsNotSupportedYet) {
+TEST(RealismCapture, MissingCapturesAreErrorsNamingTheFile) {
   Result<sim::Clip> r = load_real_clip("/nowhere/run/127_03.amc");
   ASSERT_FALSE(r.ok());
-  EXPECT_NE(r.error().what().find("not supported yet"), std::string::npos) << r.error().what();
+  EXPECT_NE(r.error().what().find("127_03"), std::string::npos) << r.error().what();
   Result<sim::Clip> b = load_real_clip("/nowhere/walk/none.bvh");
   ASSERT_FALSE(b.ok());
   EXPECT_NE(b.error().what().find("none.bvh"), std::string::npos);
@@ -252,7 +252,7 @@ TEST(RealismRun, TwoRunsGiveIdenticalJson) {
   EXPECT_EQ(*a, *b);
 }
 
-TEST(RealismRun, DevSetBvhSubset) {
+TEST(RealismRun, DevSetEveryActionWithCaptures) {
   const fs::path dev = FARM_SOURCE_DIR "/../shared/mocap-dev";
   if (!fs::is_directory(dev)) GTEST_SKIP() << "no " << dev << " (the mocap dev set)";
   TempDir tmp;
@@ -264,12 +264,14 @@ TEST(RealismRun, DevSetBvhSubset) {
   o.plots = false;
   Result<RealismReport> r = run_realism(o);
   ASSERT_TRUE(r.ok()) << r.error().what();
-  for (const char* a : {"walk", "jump", "jump_forward"}) EXPECT_GT(r->real_windows[a], 0) << a;
-  bool amc_skipped = false;
-  for (const auto& [f, why] : r->skipped) amc_skipped |= f == "run/127_03.amc";
-  EXPECT_TRUE(amc_skipped);
-  std::printf("dev set (BVH subset): macro recall %.3f over %zu classes\n", r->macro_recall,
-              r->classes.size());
+  // Every action but clap (no capture) has real windows: BVH and ASF/AMC captures alike.
+  for (const std::string& a : sim::builtin_database().action_names())
+    if (a != "clap") {
+      EXPECT_GT(r->real_windows[a], 0) << a;
+    }
+  EXPECT_EQ(r->classes.size(), 13u);
+  for (const auto& [f, why] : r->skipped) EXPECT_EQ(f, "clap/") << f << ": " << why;
+  std::printf("dev set: macro recall %.3f over %zu classes\n", r->macro_recall, r->classes.size());
 }
 
 }  // namespace

@@ -24,6 +24,7 @@
 #include <farm/base/math.h>
 #include <farm/base/result.h>
 #include <farm/sim/clip.h>
+#include <farm/sim/database.h>
 #include <farm/sim/skeleton.h>
 
 namespace farm::pipeline {
@@ -90,10 +91,9 @@ int realism_feature_count();
 /// Preconditions as window_statistics().
 std::vector<float> window_features(const JointTrack& track, int begin, int end);
 
-/// A capture file read and retargeted onto the 15-joint model. `.bvh`: read_bvh_motion and
-/// retarget with the first built-in map that fits (daz, cmu, actionfarm). `.amc`: an error
-/// "ASF/AMC is not supported yet" (the ASF/AMC reader lands separately). The one place that
-/// loads captures.
+/// A capture file read and retargeted onto the 15-joint model: sim::read_capture (`.bvh`, or
+/// `.amc` with its subject's `.asf` beside it) and retarget with sim::auto_bvh_map (the built-in
+/// map that fits the hierarchy, else one inferred from it). The one place that loads captures.
 Result<sim::Clip> load_real_clip(const std::filesystem::path& path);
 
 /// Time spans of the action inside capture files, keyed "<action>/<file name>".
@@ -111,10 +111,13 @@ Result<RealismSpans> load_realism_spans(const std::filesystem::path& path);
 struct RealismOptions {
   std::filesystem::path real_dir;     ///< DIR/<action>/<capture files>
   std::filesystem::path spans_file;   ///< empty: whole files
-  std::filesystem::path dataset_dir;  ///< empty: simulate the built-in vocabulary
-  int clips_per_action = 40;          ///< simulated clips per action, 1..kRealismMaxClipsPerAction
-  std::uint64_t seed = 1;             ///< seeds of the simulated clips and of the forest
-  double window_s = 1.2;              ///< window length, kRealismMinWindowS..kRealismMaxWindowS
+  std::filesystem::path dataset_dir;  ///< empty: simulate the vocabulary
+  /// The vocabulary simulated (and whose action names are the labels); nullptr: the built-in one.
+  /// Not owned; must outlive run_realism().
+  const sim::Database* database = nullptr;
+  int clips_per_action = 40;  ///< simulated clips per action, 1..kRealismMaxClipsPerAction
+  std::uint64_t seed = 1;     ///< seeds of the simulated clips and of the forest
+  double window_s = 1.2;      ///< window length, kRealismMinWindowS..kRealismMaxWindowS
   std::filesystem::path out_dir = "actionfarm-realism";
   bool plots = true;  ///< write the PNGs (tests may skip them)
 };

@@ -188,6 +188,85 @@ void jitter_points(std::vector<Segment>& segs, double duration, double rel_value
   }
 }
 
+// True when the channel is one silence over the whole action (a part of the body at rest).
+bool resting(const Channel& ch) {
+  return ch.segments.size() == 1 && ch.segments[0].kind == SegmentKind::kSilence &&
+         ch.segments[0].piece.kind == PieceKind::kHold;
+}
+
+// Weight shifts over [0, duration] on channels that all rest: the pelvis drops on the unloaded
+// side by 0.6·a, the hips ab/adduct together by 1.6·a (the list and a sideways lean of a; the
+// feet stay planted, so the root solve moves the pelvis over the loaded foot) and the unloaded
+// knee bends by 3–12°.
+int add_weight_shifts(Action& out, double amplitude_deg, Pcg32& rng) {
+  const int lhip = find_dof("l_hip.abduction"), rhip = find_dof("r_hip.abduction");
+  const int lknee = find_dof("l_knee.flexion"), rknee = find_dof("r_knee.flexion");
+  const int obl = kDofCount + static_cast<int>(RootChannel::kObliquity);
+  const std::array<int, 5> chans{lhip, rhip, lknee, rknee, obl};
+  for (int c : chans)
+    if (!resting(out.channel(c))) return 0;
+  std::array<double, 5> rest{}, lo{}, hi{};
+  std::array<std::vector<Segment>, 5> segs;
+  for (std::size_t i = 0; i < chans.size(); ++i) {
+    rest[i] = out.channel(chans[i]).segments[0].piece.start;
+    limits_of(chans[i], lo[i], hi[i]);
+  }
+  const Segment like = [&] {
+    Segment s = out.channel(lhip).segments[0];
+    s.unit = "weight_shift";
+    return s;
+  }();
+  const double end = out.duration_s;
+  double t = rng.uniform(0.1, 0.8);
+  int count = 0;
+  std::array<double, 5> cur = rest;
+  auto hold_to = [&](double t1) {
+    for (std::size_t i = 0; i < chans.size(); ++i)
+      if (t1 > t) segs[i].push_back(silence(t, t1, cur[i], like));
+    t = std::max(t, t1);
+  };
+  auto move_to = [&](double t1, const std::array<double, 5>& target) {
+    const double T = rng.uniform(0.4, 0.6);
+    for (std::size_t i = 0; i < chans.size(); ++i) {
+      const double v = std::clamp(target[i], lo[i], hi[i]);
+      if (std::abs(v - cur[i]) < 1e-9)
+        segs[i].push_back(silence(t, t1, cur[i], like));
+      else
+        segs[i].push_back(actionlet(t, t1, cur[i], v, T, like));
+      cur[i] = v;
+    }
+    t = t1;
+  };
+  for (;;) {
+    const double out_s = rng.uniform(0.5, 0.9), stay_s = rng.uniform(0.3, 1.2),
+                 back_s = rng.uniform(0.5, 0.9);
+    if (t + out_s + stay_s + back_s > end) break;
+    const double side = rng.uniform() < 0.5 ? 1.0 : -1.0;  // +1: the weight goes to the right
+    const double a = amplitude_deg * rng.uniform(0.5, 1.0);
+    std::array<double, 5> shifted = rest;
+    // The hips also take up the pelvis's list, so that the feet stay where they are and the
+    // pelvis moves sideways by about leg length × sin(a).
+    shifted[0] += side * 1.6 * a;                         // l_hip.abduction
+    shifted[1] -= side * 1.6 * a;                         // r_hip.abduction
+    shifted[side > 0 ? 2 : 3] += rng.uniform(3.0, 12.0);  // the unloaded knee softens
+    shifted[4] -= side * 0.6 * a;                         // its side of the pelvis drops
+    move_to(t + out_s, shifted);
+    hold_to(t + stay_s);
+    move_to(t + back_s, rest);
+    ++count;
+    hold_to(t + rng.uniform(0.3, 1.5));
+  }
+  hold_to(end);
+  if (count == 0) return 0;
+  for (std::size_t i = 0; i < chans.size(); ++i) {
+    // The last hold may have been cut at the end of the action.
+    segs[i].back().end_s = end;
+    segs[i].back().piece.t1 = end;
+    out.channel(chans[i]).segments = std::move(segs[i]);
+  }
+  return count;
+}
+
 }  // namespace
 
 double idle_amplitude_deg(int channel) {
@@ -208,7 +287,8 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
     return fail("variation.idle_min_hold_s",
                 fmt::format("{} s is outside [0.3, 60] s", o.idle_min_hold_s));
   if (!in(o.extreme_jitter, 0, 0.3) || !in(o.extreme_jitter_deg, 0, 5) ||
-      !in(o.timing_jitter, 0, 0.3) || !in(o.heading_drift_deg, 0, 30))
+      !in(o.timing_jitter, 0, 0.3) || !in(o.heading_drift_deg, 0, 30) ||
+      !in(o.standing_turn_deg, 0, 30) || !in(o.weight_shift_deg, 0, 10))
     return fail("variation", "jitters outside their ranges (sim/README.md, \"Variation\")");
   VariationReport local;
   VariationReport& rep = report ? *report : local;
@@ -217,9 +297,15 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
 
   Action out = action;
   const double s = o.strength;
+  if (o.weight_shift_deg > 0) {
+    Pcg32 rng(
+        hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kVariationStream, 2, 0}));
+    rep.weight_shifts = add_weight_shifts(out, s * o.weight_shift_deg, rng);
+  }
   for (int c = 0; c < kChannelCount; ++c) {
     const bool yaw = c == kYaw;
-    const double sigma = yaw ? (o.locomotion ? o.heading_drift_deg : 0.0) : idle_amplitude_deg(c);
+    const double sigma =
+        yaw ? (o.locomotion ? o.heading_drift_deg : o.standing_turn_deg) : idle_amplitude_deg(c);
     const bool jitter = c < kDofCount || c >= kTilt;
     if (sigma == 0.0 && !jitter) continue;
     Channel& ch = out.channel(c);

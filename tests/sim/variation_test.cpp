@@ -85,7 +85,11 @@ TEST(Variation, IdlePartsOfTheBodyMove) {
     EXPECT_EQ(range_of(a.dofs[d], 0, a.duration_s), 0.0) << dof << " is held in the authored wave";
     const double r = range_of(v->dofs[d], 0, v->duration_s);
     EXPECT_GT(r, 0.5) << dof;
-    EXPECT_LT(r, 2.0 * idle_amplitude_deg(d) + 1e-9) << dof;
+    // Hips and knees also take part in weight shifts (1.6 × 4° at the hips, ≤ 12° at the knee).
+    const double shift = std::string(dof) == "l_knee.flexion"    ? 12.0
+                         : std::string(dof) == "l_hip.abduction" ? 6.4
+                                                                 : 0.0;
+    EXPECT_LT(r, 2.0 * idle_amplitude_deg(d) + shift + 1e-9) << dof;
   }
   for (int c : {kTiltChannel, kObliquityChannel, kRotationChannel})
     EXPECT_GT(range_of(v->channel(c), 0, v->duration_s), 0.2) << channel_name(c);
@@ -114,15 +118,48 @@ TEST(Variation, NoTwoCyclesAreIdentical) {
   EXPECT_GT(periods.size(), times.size() / 2) << "cycle durations vary";
 }
 
-TEST(Variation, HeadingDriftsOnlyInLocomotion) {
+TEST(Variation, HeadingDriftsWalkingAndTurnsALittleStanding) {
   const int yaw = kDofCount + static_cast<int>(RootChannel::kYaw);
   Action walk = built("walk");
   Result<Action> v = vary(walk, 3, VariationOptions{.locomotion = true});
   ASSERT_TRUE(v.ok());
-  EXPECT_GT(range_of(v->channel(yaw), 0, v->duration_s), 1.0);
+  const double walking = range_of(v->channel(yaw), 0, v->duration_s);
+  EXPECT_GT(walking, 1.0);
+  EXPECT_LT(walking, 2 * 8.0 + 1e-9);
   Result<Action> w = vary(built("wave"), 3, VariationOptions{});
   ASSERT_TRUE(w.ok());
-  EXPECT_EQ(range_of(w->channel(yaw), 0, w->duration_s), 0.0);
+  const double standing = range_of(w->channel(yaw), 0, w->duration_s);
+  EXPECT_GT(standing, 0.3);
+  EXPECT_LT(standing, 2 * 4.0 + 1e-9);
+  // A turn's authored heading is not touched.
+  Action turn = built("turn_around");
+  Result<Action> t = vary(turn, 3, VariationOptions{});
+  ASSERT_TRUE(t.ok());
+  EXPECT_EQ(t->channel(yaw).segments.size(), turn.channel(yaw).segments.size());
+}
+
+// Standing still, the weight goes from one foot to the other: the pelvis sways over the feet by
+// centimetres (quiet stance with weight shifts: several cm), while the feet stay planted.
+TEST(Variation, WeightShiftsSwayThePelvisOverPlantedFeet) {
+  Action a = built("wave");
+  VariationReport rep;
+  Result<Action> v = vary(a, 21, VariationOptions{}, &rep);
+  ASSERT_TRUE(v.ok());
+  EXPECT_GT(rep.weight_shifts, 0);
+  Result<Clip> c = compile(*v, CompileOptions{.fps = 60});
+  ASSERT_TRUE(c.ok());
+  double lo = 1e9, hi = -1e9;
+  for (const RootState& r : c->root) {
+    lo = std::min(lo, r.position_m.x);
+    hi = std::max(hi, r.position_m.x);
+  }
+  EXPECT_GT(hi - lo, 0.03);
+  EXPECT_LT(hi - lo, 0.25);
+  EXPECT_LT(contact_speed_p90(*c), kMaxContactSpeedMS);
+  // Walking legs are not at rest: no weight shifts.
+  Result<Action> w = vary(built("walk"), 21, VariationOptions{.locomotion = true}, &rep);
+  ASSERT_TRUE(w.ok());
+  EXPECT_EQ(rep.weight_shifts, 0);
 }
 
 TEST(Variation, SameSeedSameMotionOtherSeedOtherMotion) {
@@ -226,7 +263,7 @@ TEST(Style, PostureOffsetsTheRestingDofs) {
     Mutated m = mutated("wave", s, o);
     const double k = m.action.dofs[knee].eval(1.0).value;
     EXPECT_GE(k, 0.0);
-    EXPECT_LE(k, 14.0);
+    EXPECT_LE(k, 18.0);
     knees.insert(k);
     EXPECT_EQ(range_of(m.action.dofs[knee], 0, m.action.duration_s), 0.0);
     EXPECT_NEAR(m.action.dofs[hip].eval(1.0).value, m.desc.pose[hip], 1e-12);

@@ -8,7 +8,11 @@
 ///   use, or a pause) becomes a chain of small actionlets around the held value that returns to
 ///   it where the silence ends (breathing-scale trunk sway, head motion, soft knees, arms that
 ///   hang and drift, weight on one hip then the other);
-/// - heading drift: in locomotion, the heading wanders instead of staying exactly straight;
+/// - weight shifts: where both legs and the pelvis are at rest, the weight moves from one foot to
+///   the other and back (both hips ab/adduct together, the pelvis drops on the unloaded side,
+///   whose knee softens), so the pelvis sways over the feet as a standing person's does;
+/// - heading drift: the heading wanders instead of staying exactly constant (in locomotion a
+///   "straight" walk curves; standing, the body turns a little on its feet);
 /// - turning points: the value and the time of every junction between two whole actionlets or
 ///   silences moves by a small random amount, so every cycle of a periodic unit and every
 ///   execution of an actionlet differs (amplitude and timing jitter per actionlet).
@@ -31,12 +35,15 @@ struct VariationOptions {
   double extreme_jitter_deg = 1.0;  ///< plus this much absolute jitter (deg), [0, 5]
   double timing_jitter = 0.06;      ///< relative jitter of a turning point's time, [0, 0.3]
   double heading_drift_deg = 8.0;   ///< amplitude of the heading's wander in locomotion, [0, 30]
-  bool locomotion = false;          ///< the action travels (heading drift applies)
+  double standing_turn_deg = 4.0;   ///< amplitude of the heading's wander otherwise, [0, 30]
+  double weight_shift_deg = 4.0;    ///< largest hip ab/adduction of a weight shift, [0, 10]
+  bool locomotion = false;          ///< the action travels (heading_drift_deg applies)
 };
 
 /// Counts of what vary() changed.
 struct VariationReport {
   int idle_actionlets = 0;  ///< actionlets added in place of silences
+  int weight_shifts = 0;    ///< weight shifts added
   int moved_points = 0;     ///< turning points whose value or time moved
 };
 
@@ -45,8 +52,9 @@ struct VariationReport {
 double idle_amplitude_deg(int channel);
 
 /// Adds the variation to `action`. Every draw comes from
-/// Pcg32(hash_mix(seed, Stream::kMotion, kVariationStream, pass, channel)), so a channel's
-/// variation does not depend on any other channel's and the same seed gives bit-identical output.
+/// Pcg32(hash_mix(seed, Stream::kMotion, kVariationStream, pass, channel)) (the weight shifts,
+/// which move several channels together, from pass 2 and channel 0), so a channel's idle motion
+/// and jitter do not depend on any other channel's and the same seed gives bit-identical output.
 /// Fails on options out of range; never returns an action outside the joint limits (checked).
 Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOptions& options,
                     VariationReport* report = nullptr);

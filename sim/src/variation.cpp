@@ -42,35 +42,31 @@ void limits_of(int c, double& lo, double& hi) {
   }
 }
 
-Segment silence(double b, double e, double v, const Segment& like) {
+// A silence holding v over [b, e] (T < 0), or an actionlet from `from` to `to` with shape T,
+// labelled like `like`.
+Segment piece_segment(double b, double e, double from, double to, double T, const Segment& like) {
   Segment s;
-  s.kind = SegmentKind::kSilence;
+  s.kind = T < 0 ? SegmentKind::kSilence : SegmentKind::kActionlet;
   s.begin_s = b;
   s.end_s = e;
-  s.piece.kind = PieceKind::kHold;
+  s.piece.kind = T < 0 ? PieceKind::kHold : PieceKind::kProfile;
   s.piece.t0 = b;
   s.piece.t1 = e;
-  s.piece.start = v;
+  s.piece.start = from;
+  if (T >= 0) {
+    s.piece.amplitude = to - from;
+    s.piece.shape = Shape::kHalfSine;
+    s.piece.T = T;
+  }
   s.unit = like.unit;
   s.action = like.action;
   return s;
 }
-
+Segment silence(double b, double e, double v, const Segment& like) {
+  return piece_segment(b, e, v, v, -1.0, like);
+}
 Segment actionlet(double b, double e, double from, double to, double T, const Segment& like) {
-  Segment s;
-  s.kind = SegmentKind::kActionlet;
-  s.begin_s = b;
-  s.end_s = e;
-  s.piece.kind = PieceKind::kProfile;
-  s.piece.t0 = b;
-  s.piece.t1 = e;
-  s.piece.start = from;
-  s.piece.amplitude = to - from;
-  s.piece.shape = Shape::kHalfSine;
-  s.piece.T = T;
-  s.unit = like.unit;
-  s.action = like.action;
-  return s;
+  return piece_segment(b, e, from, to, T, like);
 }
 
 bool editable(const Segment& s) {

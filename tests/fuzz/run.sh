@@ -3,7 +3,7 @@
 # corpus made from the repository's own files (and ../shared's BVH files when present). A crash,
 # leak, sanitizer report or timeout stops that target and leaves the reproducer in
 # build/fuzz/findings/<target>/; the script exits 1 if any target found one.
-#   tests/fuzz/run.sh [SECONDS] [TARGET...]     TARGET: bvh database camera spec gltf
+#   tests/fuzz/run.sh [SECONDS] [TARGET...]     TARGET: bvh asf database camera spec gltf
 #                                               motion
 #   tests/fuzz/run.sh --runs N [TARGET...]      CI's smoke check: N inputs a target, fixed seed,
 #                                               seeds only (the same inputs every time)
@@ -19,7 +19,7 @@ elif [[ $# -gt 0 ]]; then
   shift
 fi
 targets=("$@")
-[[ ${#targets[@]} -gt 0 ]] || targets=(bvh database camera spec gltf motion)
+[[ ${#targets[@]} -gt 0 ]] || targets=(bvh asf database camera spec gltf motion)
 cd "$root"
 cmake --preset fuzz >/dev/null
 cmake --build --preset fuzz
@@ -28,7 +28,7 @@ b="$root/build/fuzz"
 # --- seed corpora --------------------------------------------------------------------------
 seeds="$(mktemp -d "$b/seeds.XXXXXX")"  # one per run: two runs may share build/fuzz
 trap 'rm -rf "$seeds"' EXIT
-mkdir -p "$seeds"/{bvh,database,camera,spec,gltf,motion}
+mkdir -p "$seeds"/{bvh,asf,database,camera,spec,gltf,motion}
 cp assets/actions/*.json "$seeds/database/"
 cp assets/specs/default.json assets/mocap/*.json "$seeds/spec/"
 # Files our own binary writes (release or test build): a BVH export, a motion JSON, two cameras
@@ -58,6 +58,19 @@ if [[ -d "$shared" ]]; then
   done
 else
   echo "note: $shared is absent: no third-party BVH seeds"
+fi
+dev="$root/../shared/mocap-dev"
+if [[ -d "$dev" ]]; then
+  # ASF/AMC seeds: a skeleton, a NUL byte, then the AMC header and its first frames.
+  for amc in "$dev/run/127_03.amc" "$dev/squat/HDM_bd_squat1Reps_007_120.amc"; do
+    [[ -f "$amc" ]] || continue
+    base="$(basename "$amc" .amc)"
+    asf="$(dirname "$amc")/${base%%_*}.asf"
+    [[ $base == HDM_* ]] && asf="$(dirname "$amc")/$(echo "$base" | cut -d_ -f1-2).asf"
+    { cat "$asf"; printf '\0'; head -120 "$amc"; } >"$seeds/asf/$base"
+  done
+else
+  echo "note: $dev is absent: no ASF/AMC seeds (fuzz_asf starts from an empty corpus)"
 fi
 
 # --- runs ----------------------------------------------------------------------------------

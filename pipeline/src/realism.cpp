@@ -383,6 +383,19 @@ int realism_feature_count() {
   return 2 * kStatCount + (sim::kJointCount - 1) * 3 * 3 + sim::kJointCount;
 }
 
+std::vector<std::string> realism_feature_names() {
+  std::vector<std::string> n;
+  for (const StatInfo& st : kStats) n.emplace_back(st.name);
+  for (const StatInfo& st : kStats) n.push_back(std::string(st.name) + ".defined");
+  for (int q = 1; q < sim::kJointCount; ++q)
+    for (const char* axis : {"left", "up", "forward"})
+      for (const char* what : {"mean", "std", "range"})
+        n.push_back(fmt::format("{}.{}.{}", sim::joints()[q].name, axis, what));
+  for (int q = 0; q < sim::kJointCount; ++q)
+    n.push_back(fmt::format("{}.speed", sim::joints()[q].name));
+  return n;
+}
+
 std::vector<float> window_features(const JointTrack& track, int begin, int end) {
   std::vector<float> f;
   f.reserve(static_cast<std::size_t>(realism_feature_count()));
@@ -865,7 +878,7 @@ Result<RealismReport> run_realism(const RealismOptions& o) {
     forest->setRegressionAccuracy(0);
     forest->setUseSurrogates(false);
     forest->setMaxCategories(16);
-    forest->setCalculateVarImportance(false);
+    forest->setCalculateVarImportance(true);
     forest->setActiveVarCount(0);
     forest->setTermCriteria(cv::TermCriteria(cv::TermCriteria::MAX_ITER, kForestTrees, 0.0));
     // Deterministic: the forest's bootstrap and feature draws come from OpenCV's global RNG,
@@ -888,6 +901,18 @@ Result<RealismReport> run_realism(const RealismOptions& o) {
     }
     cv::setNumThreads(threads);
     if (!trained) return fail("classifier", "cv::ml::RTrees did not train");
+    const cv::Mat importance = forest->getVarImportance();
+    if (importance.total() == static_cast<std::size_t>(nf)) {
+      const std::vector<std::string> names = realism_feature_names();
+      std::vector<std::pair<std::string, double>> all;
+      for (int i = 0; i < nf; ++i)
+        all.emplace_back(names[static_cast<std::size_t>(i)],
+                         static_cast<double>(importance.at<float>(i)));
+      std::stable_sort(all.begin(), all.end(),
+                       [](const auto& a, const auto& b) { return a.second > b.second; });
+      all.resize(std::min<std::size_t>(all.size(), kRealismTopFeatures));
+      rep.top_features = std::move(all);
+    }
     rep.accuracy = total > 0 ? double(correct) / total : 0.0;
   } catch (const cv::Exception& e) {
     return fail("classifier", std::string("OpenCV: ") + e.what());
@@ -1007,7 +1032,8 @@ Result<RealismReport> run_realism(const RealismOptions& o) {
                      {"accuracy", rep.accuracy},
                      {"macro_recall", rep.macro_recall},
                      {"recall", rep.recall},
-                     {"confusion", rep.confusion}};
+                     {"confusion", rep.confusion},
+                     {"top_features", rep.top_features}};
 
   // realism.md
   std::string md;
@@ -1037,6 +1063,12 @@ Result<RealismReport> run_realism(const RealismOptions& o) {
     md += "| " + rep.classes[r] + " |";
     for (std::size_t c = 0; c < nc; ++c) md += fmt::format(" {} |", rep.confusion[r][c]);
     md += fmt::format(" {:.3f} |\n", rep.recall[rep.classes[r]]);
+  }
+  if (!rep.top_features.empty()) {
+    md +=
+        "\nThe features the forest leans on most (variable importance, out-of-bag "
+        "permutation):\n\n| feature | importance |\n|---|---|\n";
+    for (const auto& [name, v] : rep.top_features) md += fmt::format("| {} | {:.4f} |\n", name, v);
   }
   md += "\n## Statistics per action (ours median vs real median [p10, p90]; ⚠ = ours outside)\n\n";
   for (const std::string& a : actions) {

@@ -1,5 +1,7 @@
 #include <farm/pipeline/realism.h>
 
+#include <algorithm>
+
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -270,6 +272,13 @@ TEST(RealismRun, DevSetEveryActionWithCaptures) {
       EXPECT_GT(r->real_windows[a], 0) << a;
     }
   EXPECT_EQ(r->classes.size(), 13u);
+  // The report says which features the forest leans on, most important first.
+  ASSERT_EQ(r->top_features.size(), static_cast<std::size_t>(kRealismTopFeatures));
+  for (std::size_t i = 1; i < r->top_features.size(); ++i)
+    EXPECT_GE(r->top_features[i - 1].second, r->top_features[i].second);
+  const std::vector<std::string> names = realism_feature_names();
+  EXPECT_EQ(names.size(), static_cast<std::size_t>(realism_feature_count()));
+  EXPECT_NE(std::find(names.begin(), names.end(), r->top_features[0].first), names.end());
   for (const auto& [f, why] : r->skipped) EXPECT_EQ(f, "clap/") << f << ": " << why;
   std::printf("dev set: macro recall %.3f over %zu classes\n", r->macro_recall, r->classes.size());
 }

@@ -37,6 +37,8 @@ inline constexpr double kRealismMinWindowS = 0.4;
 inline constexpr double kRealismMaxWindowS = 10.0;
 /// Longest capture or clip read (seconds); longer ones are an error naming the file.
 inline constexpr double kRealismMaxClipS = 600.0;
+/// Features listed in RealismReport::top_features.
+inline constexpr int kRealismTopFeatures = 15;
 /// Most spans per file in a spans file.
 inline constexpr int kRealismMaxSpansPerFile = 1000;
 
@@ -83,6 +85,9 @@ std::array<double, kStatCount> window_statistics(const JointTrack& track, int be
 
 /// Length of window_features().
 int realism_feature_count();
+/// Names of window_features()'s entries, in order: the statistics, "<stat>.defined", then
+/// "<joint>.<left|up|forward>.<mean|std|range>" and "<joint>.speed".
+std::vector<std::string> realism_feature_names();
 /// The classifier's fixed-length feature vector of frames [begin, end): the statistics (lengths
 /// and speeds divided by stature; NaN replaced by 0 with a "defined" indicator), then per non-root
 /// joint the mean, standard deviation and range of its body-frame position (origin at the pelvis,
@@ -142,7 +147,10 @@ struct RealismReport {
   double macro_recall = 0.0;                ///< mean recall over `classes`
   std::map<std::string, double> recall;     ///< per class
   std::vector<std::vector<int>> confusion;  ///< [true class][predicted class], `classes` order
-  std::vector<std::string> written;         ///< files written into out_dir
+  /// The features the forest leans on most (its variable importance, OpenCV's out-of-bag
+  /// permutation measure), most important first: at most kRealismTopFeatures.
+  std::vector<std::pair<std::string, double>> top_features;
+  std::vector<std::string> written;  ///< files written into out_dir
 };
 
 /// Runs the whole report: reads and windows both sides, compares statistics, trains and tests the

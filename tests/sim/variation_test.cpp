@@ -30,8 +30,34 @@ constexpr int kTiltChannel = kDofCount + static_cast<int>(RootChannel::kTilt);
 constexpr int kObliquityChannel = kDofCount + static_cast<int>(RootChannel::kObliquity);
 constexpr int kRotationChannel = kDofCount + static_cast<int>(RootChannel::kRotation);
 
+// A database whose one action raises the right arm and waves while every other DOF rests: the
+// fixture for the passes that act on resting parts, independent of how the vocabulary is authored.
+const Database& resting_db() {
+  static const Database db = [] {
+    Result<Database> r = parse_database(R"({"format": "actionfarm.actions", "version": 1,
+      "units": [{"name": "arm", "type": "limb", "channels": {
+        "r_shoulder.abduction": {"start": 0, "segments": [{"silence_s": 0.3},
+          {"amplitude": 120, "duration_s": 0.6}, {"silence_s": 2.0}, {"amplitude": -120, "duration_s": 0.6}]},
+        "r_elbow.flexion": {"start": 0, "segments": [{"silence_s": 0.3}, {"amplitude": 90, "duration_s": 0.6},
+          {"amplitude": -40, "duration_s": 0.25}, {"amplitude": 40, "duration_s": 0.25},
+          {"amplitude": -40, "duration_s": 0.25}, {"amplitude": 40, "duration_s": 0.25},
+          {"silence_s": 1.0}, {"amplitude": -90, "duration_s": 0.6}]}}}],
+      "actions": [{"name": "gesture", "duration_s": 4.0, "units": [{"unit": "arm"}]}]})",
+                                        "resting.json");
+    EXPECT_TRUE(r.ok()) << (r.ok() ? "" : r.error().what());
+    return r.ok() ? std::move(r).value() : Database{};
+  }();
+  return db;
+}
+
+Action resting_action() {
+  Result<Action> a = build_action(resting_db(), resting_db().actions.at(0));
+  EXPECT_TRUE(a.ok()) << (a.ok() ? "" : a.error().what());
+  return a.ok() ? std::move(a).value() : Action{};
+}
+
 Mutated mutated(const std::string& name, std::uint64_t seed, const MutationOptions& o = {}) {
-  const Database& db = builtin_database();
+  const Database& db = name == "gesture" ? resting_db() : builtin_database();
   Result<Mutated> m = mutate(db, *db.find_action(name), seed, o);
   EXPECT_TRUE(m.ok()) << (m.ok() ? "" : m.error().what());
   return m.ok() ? std::move(m).value() : Mutated{};
@@ -71,10 +97,10 @@ TEST(Variation, BadOptionsAreErrors) {
   bad([](VariationOptions& o) { o.timing_jitter = 0.5; }, "variation");
 }
 
-// Idle parts are never frozen: in a wave the legs, the other arm, the trunk, the head and the
-// pelvis move by a degree or more, but by no more than a relaxed stance does.
+// Idle parts are never frozen: while one arm waves the legs, the other arm, the trunk, the head
+// and the pelvis move by a degree or more, but by no more than a relaxed stance does.
 TEST(Variation, IdlePartsOfTheBodyMove) {
-  Action a = built("wave");
+  Action a = resting_action();
   VariationReport rep;
   Result<Action> v = vary(a, 42, VariationOptions{}, &rep);
   ASSERT_TRUE(v.ok()) << v.error().what();
@@ -82,7 +108,7 @@ TEST(Variation, IdlePartsOfTheBodyMove) {
   for (const char* dof : {"l_knee.flexion", "l_hip.abduction", "vl5.flexion", "skullbase.flexion",
                           "l_elbow.flexion", "l_shoulder.flexion"}) {
     const int d = find_dof(dof);
-    EXPECT_EQ(range_of(a.dofs[d], 0, a.duration_s), 0.0) << dof << " is held in the authored wave";
+    EXPECT_EQ(range_of(a.dofs[d], 0, a.duration_s), 0.0) << dof << " is held in the fixture";
     const double r = range_of(v->dofs[d], 0, v->duration_s);
     EXPECT_GT(r, 0.5) << dof;
     // Hips and knees also take part in weight shifts (1.6 × 4° at the hips, ≤ 12° at the knee).
@@ -126,11 +152,11 @@ TEST(Variation, HeadingDriftsWalkingAndTurnsALittleStanding) {
   const double walking = range_of(v->channel(yaw), 0, v->duration_s);
   EXPECT_GT(walking, 1.0);
   EXPECT_LT(walking, 2 * 8.0 + 1e-9);
-  Result<Action> w = vary(built("wave"), 3, VariationOptions{});
+  Result<Action> w = vary(resting_action(), 3, VariationOptions{});
   ASSERT_TRUE(w.ok());
   const double standing = range_of(w->channel(yaw), 0, w->duration_s);
   EXPECT_GT(standing, 0.3);
-  EXPECT_LT(standing, 2 * 4.0 + 1e-9);
+  EXPECT_LT(standing, 2 * 10.0 + 1e-9);
   // A turn's authored heading is not touched.
   Action turn = built("turn_around");
   Result<Action> t = vary(turn, 3, VariationOptions{});
@@ -141,7 +167,7 @@ TEST(Variation, HeadingDriftsWalkingAndTurnsALittleStanding) {
 // Standing still, the weight goes from one foot to the other: the pelvis sways over the feet by
 // centimetres (quiet stance with weight shifts: several cm), while the feet stay planted.
 TEST(Variation, WeightShiftsSwayThePelvisOverPlantedFeet) {
-  Action a = built("wave");
+  Action a = resting_action();
   VariationReport rep;
   Result<Action> v = vary(a, 21, VariationOptions{}, &rep);
   ASSERT_TRUE(v.ok());
@@ -229,11 +255,11 @@ INSTANTIATE_TEST_SUITE_P(Builtin, EveryMutatedAction,
                          ::testing::ValuesIn(builtin_database().action_names()),
                          [](const auto& param_info) { return param_info.param; });
 
-// Left-handed performers: with the mirror always drawn, the wave is done by the left arm.
+// Left-handed performers: with the mirror always drawn, the gesture is done by the left arm.
 TEST(Style, MirroredPerformerUsesTheOtherSide) {
   MutationOptions o;
   o.mirror_probability = 1.0;
-  Mutated m = mutated("wave", 9, o);
+  Mutated m = mutated("gesture", 9, o);
   const int l = find_dof("l_shoulder.abduction"), r = find_dof("r_shoulder.abduction");
   EXPECT_GT(range_of(m.action.dofs[l], 0, m.action.duration_s), 60.0);
   EXPECT_LT(range_of(m.action.dofs[r], 0, m.action.duration_s), 15.0);
@@ -244,7 +270,7 @@ TEST(Style, MirroredPerformerUsesTheOtherSide) {
   // Over many seeds both sides occur at the default probability.
   int left = 0;
   for (std::uint64_t s = 0; s < 200; ++s) {
-    Mutated w = mutated("wave", s);
+    Mutated w = mutated("gesture", s);
     left += range_of(w.action.dofs[l], 0, w.action.duration_s) > 60.0;
   }
   EXPECT_GT(left, 8);
@@ -260,7 +286,7 @@ TEST(Style, PostureOffsetsTheRestingDofs) {
   const int knee = find_dof("l_knee.flexion"), hip = find_dof("l_hip.flexion"),
             ankle = find_dof("l_ankle.flexion");
   for (std::uint64_t s = 0; s < 20; ++s) {
-    Mutated m = mutated("wave", s, o);
+    Mutated m = mutated("gesture", s, o);
     const double k = m.action.dofs[knee].eval(1.0).value;
     EXPECT_GE(k, 0.0);
     EXPECT_LE(k, 18.0);

@@ -35,7 +35,7 @@ struct VariationOptions {
   double extreme_jitter_deg = 1.0;  ///< plus this much absolute jitter (deg), [0, 5]
   double timing_jitter = 0.06;      ///< relative jitter of a turning point's time, [0, 0.3]
   double heading_drift_deg = 8.0;   ///< amplitude of the heading's wander in locomotion, [0, 30]
-  double standing_turn_deg = 4.0;   ///< amplitude of the heading's wander otherwise, [0, 30]
+  double standing_turn_deg = 10.0;  ///< amplitude of the heading's wander otherwise, [0, 30]
   double weight_shift_deg = 4.0;    ///< largest hip ab/adduction of a weight shift, [0, 10]
   bool locomotion = false;          ///< the action travels (heading_drift_deg applies)
 };

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <optional>
 #include <string>
@@ -69,6 +70,23 @@ Status check_capture_args(const CaptureArgs& a) {
   return Ok{};
 }
 
+// "BEGIN:END" in seconds.
+Result<std::pair<double, double>> parse_span(const std::string& text) {
+  const std::size_t colon = text.find(':');
+  auto number = [](const std::string& t, double& out) {
+    if (t.empty()) return false;
+    char* end = nullptr;
+    out = std::strtod(t.c_str(), &end);
+    return end == t.c_str() + t.size() && std::isfinite(out);
+  };
+  double a = 0, b = 0;
+  if (colon == std::string::npos || !number(text.substr(0, colon), a) ||
+      !number(text.substr(colon + 1), b))
+    return fail("--span", fmt::format("'{}' is not BEGIN:END in seconds (e.g. 1.09:3.66)", text));
+  if (!(a >= 0 && b > a)) return fail("--span", fmt::format("'{}': need 0 ≤ BEGIN < END", text));
+  return std::pair{a, b};
+}
+
 bool is_amc(const std::string& file) {
   std::string ext = fs::path(file).extension().string();
   for (char& ch : ext)
@@ -97,8 +115,18 @@ Result<Captured> capture(const std::string& file, const CaptureArgs& a, const st
   ro.asf_path = a.asf;
   std::error_code ec;
   if (!fs::is_regular_file(file, ec)) return fail(file, "no such file (the capture to import)");
+  std::optional<std::pair<double, double>> span;
+  if (!a.span.empty()) {
+    Result<std::pair<double, double>> s = parse_span(a.span);
+    if (!s.ok()) return s.error();
+    span = *s;
+  }
   Result<sim::BvhMotion> motion = sim::read_capture(file, ro);
   if (!motion.ok()) return motion.error();
+  if (span) {
+    motion = sim::cut_capture(*motion, span->first, span->second);
+    if (!motion.ok()) return fail("--span", motion.error().what());
+  }
   Result<sim::BvhMap> map = named ? Result<sim::BvhMap>(*named) : sim::auto_bvh_map(*motion);
   if (!map.ok()) return map.error();
   Result<sim::Retargeted> rt = sim::retarget(*motion, *map, action);
@@ -108,6 +136,7 @@ Result<Captured> capture(const std::string& file, const CaptureArgs& a, const st
   so.dead_band_deg = a.dead_band_deg;
   Result<sim::CaptureFit> fit = sim::segment_and_fit(rt->clip, so);
   if (!fit.ok()) return fit.error();
+  if (Status s = sim::fit_root_travel(rt->clip, *fit, so); !s.ok()) return s.error();
   return Captured{std::move(motion).value(), std::move(map).value(), std::move(rt).value(),
                   std::move(fit).value()};
 }
@@ -115,11 +144,15 @@ Result<Captured> capture(const std::string& file, const CaptureArgs& a, const st
 std::string summary(const std::string& file, const Captured& c) {
   return fmt::format(
       "{}: {} frames at {:g} fps{}, {} ({:.5g} m/unit), stature {:.2f} m, map '{}'; {} actionlets; "
-      "re-synthesis RMS {:.2f} deg ({:.2f} deg over the legs); {} samples clamped into range",
+      "re-synthesis RMS {:.2f} deg ({:.2f} deg over the legs); {} samples clamped into range; "
+      "flight {:.2f} m (compiled pelvis rise {:.2f} m); travel {:.2f} m captured, {:.2f} m from "
+      "the feet, {:.2f} m compiled (path RMS {:.3f} m)",
       file, c.motion.frames, c.motion.fps,
       c.motion.skipped_first_frame ? " (inserted T-pose skipped)" : "", c.motion.unit,
       c.motion.scale_m, c.retargeted.report.height_m, c.map.name, c.fit.actionlet_count(),
-      c.fit.rms_deg, c.fit.legs_rms_deg, c.retargeted.report.clamped_total);
+      c.fit.rms_deg, c.fit.legs_rms_deg, c.retargeted.report.clamped_total,
+      c.fit.travel.flight_max_m, c.fit.travel.rise_m, c.fit.travel.captured_m,
+      c.fit.travel.solved_m, c.fit.travel.compiled_m, c.fit.travel.compiled_rms_m);
 }
 
 void add_capture_options(CLI::App& cmd, CaptureArgs& a) {
@@ -141,6 +174,9 @@ void add_capture_options(CLI::App& cmd, CaptureArgs& a) {
   cmd.add_option("--dead-band", a.dead_band_deg,
                  "Smallest reversal that starts a new actionlet, degrees")
       ->capture_default_str();
+  cmd.add_option("--span", a.span,
+                 "BEGIN:END seconds of the capture to keep (after a skipped T-pose), e.g. "
+                 "1.09:3.66");
 }
 
 bool valid_name(const std::string& s) {
@@ -232,8 +268,9 @@ void add_motion_options(CLI::App& motion, MotionArgs& a) {
                   "(--captured)")
       ->capture_default_str();
   motion.add_option("--captured", a.captured,
-                    fmt::format("Captured action database file or directory (default {}); its "
-                                "actionlets also join mutation",
+                    fmt::format("Captured action database file or directory (default: the CMU "
+                                "units of {} compiled into the binary); its actionlets also join "
+                                "mutation",
                                 kDefaultCaptured));
   motion.add_option("--from-bvh", a.from_bvh,
                     "Retarget and fit this capture (.bvh or .amc); --out/--bvh write it, --plot "
@@ -247,9 +284,18 @@ Result<std::optional<sim::Database>> motion_database(const MotionArgs& a,
   if (a.source != "authored" && a.source != "captured")
     return fail("--source", fmt::format("'{}' is not authored or captured", a.source));
   if (a.source == "authored" && a.captured.empty()) return std::optional<sim::Database>{};
-  const std::string path = a.captured.empty() ? kDefaultCaptured : a.captured;
-  Result<sim::Database> captured = load_captured("--captured", path);
+  // Without --captured the units compiled into the binary are used, so this works from any
+  // directory; --captured FILE|DIR replaces them.
+  const std::string path = a.captured.empty() ? "builtin:captured" : a.captured;
+  Result<sim::Database> captured = a.captured.empty()
+                                       ? Result<sim::Database>(sim::builtin_captured_database())
+                                       : load_captured("--captured", path);
   if (!captured.ok()) return captured.error();
+  if (captured->actions.empty() && a.captured.empty())
+    return fail(
+        "--source captured",
+        "this build has no captured units compiled in (assets/actions/captured/ was empty); "
+        "give --captured FILE|DIR");
   sim::Database merged;
   merged.units = captured->units;
   for (const sim::UnitDesc& u : authored.units) {

@@ -25,6 +25,7 @@ struct CaptureArgs {
   double amc_fps = 120.0;      ///< frame rate of an .amc (AMC files state none)
   double cutoff_hz = 6.0;
   double dead_band_deg = 2.0;
+  std::string span;  ///< "BEGIN:END" seconds of the capture to keep; empty = all of it
 };
 
 /// `actionfarm import-bvh FILE --map … --action NAME --out FILE.json`.
@@ -45,7 +46,9 @@ int run_import_bvh(const ImportArgs& args);
 /// The motion subcommand's capture options.
 struct MotionArgs {
   std::string source = "authored";  ///< where --action is looked up: authored or captured
-  std::string captured;  ///< captured database file or directory (default assets/actions/captured)
+  /// Captured database file or directory; empty = the captured units compiled into the binary
+  /// (assets/actions/captured/*.json at build time).
+  std::string captured;
   std::string from_bvh;  ///< retarget and fit this capture (.bvh or .amc) instead of simulating
   CaptureArgs capture;
 };

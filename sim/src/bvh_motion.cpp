@@ -434,4 +434,35 @@ void bvh_pose(const BvhMotion& motion, int frame, std::span<Mat3> out_world_from
   }
 }
 
+Result<BvhMotion> cut_capture(const BvhMotion& motion, double begin_s, double end_s) {
+  const std::string ctx = fmt::format("{}: span {}:{}", motion.source, begin_s, end_s);
+  const double last_s = (motion.frames - 1) / motion.fps;
+  if (!(begin_s >= 0) || !std::isfinite(begin_s) || !std::isfinite(end_s))
+    return fail(ctx, "the span must be BEGIN:END seconds with BEGIN ≥ 0");
+  if (!(end_s > begin_s)) return fail(ctx, "END must be after BEGIN");
+  if (end_s > last_s + 0.5 / motion.fps)
+    return fail(ctx, fmt::format("END is beyond the capture's last frame at {:.3f} s", last_s));
+  const int first = static_cast<int>(std::ceil(begin_s * motion.fps - 1e-6));
+  const int last =
+      std::min(motion.frames - 1, static_cast<int>(std::floor(end_s * motion.fps + 1e-6)));
+  if (last - first + 1 < 2)
+    return fail(ctx,
+                fmt::format("{} frame(s) in the span; need ≥ 2", std::max(0, last - first + 1)));
+  BvhMotion out;
+  out.source = motion.source;
+  out.joints = motion.joints;
+  out.value_count = motion.value_count;
+  out.fps = motion.fps;
+  out.scale_m = motion.scale_m;
+  out.unit = motion.unit;
+  out.rest_height_units = motion.rest_height_units;
+  out.skipped_first_frame = motion.skipped_first_frame;
+  out.format = motion.format;
+  out.frames = last - first + 1;
+  const auto vc = static_cast<std::size_t>(motion.value_count);
+  out.values.assign(motion.values.begin() + static_cast<std::ptrdiff_t>(first * vc),
+                    motion.values.begin() + static_cast<std::ptrdiff_t>((last + 1) * vc));
+  return out;
+}
+
 }  // namespace farm::sim

@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstddef>
+#include <initializer_list>
 #include <limits>
 #include <string>
 #include <utility>
@@ -12,13 +14,16 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <farm/sim/action.h>
 #include <farm/sim/mocap.h>
 #include <farm/sim/profile.h>
+#include <farm/sim/skeleton.h>
 
 namespace farm::sim {
 namespace {
 
 using ojson = nlohmann::ordered_json;
+using Vec2 = glm::dvec2;
 
 // Winter's correction for a 2nd-order Butterworth run twice: (2^(1/2) − 1)^(1/4).
 constexpr double kDualPassCorrection = 0.802;
@@ -482,6 +487,56 @@ ChannelDesc channel_desc(int channel, const std::vector<CapturedSegment>& segs) 
   return ch;
 }
 
+// Segments a series in metres: in centimetres with the degree thresholds read as cm and cm/s
+// (dead band `dead_band_cm`), scaled back to metres.
+std::vector<CapturedSegment> segment_metres(std::span<const double> x_m, double fps,
+                                            const SegmentOptions& opt, double dead_band_cm) {
+  std::vector<double> cm(x_m.size());
+  for (std::size_t k = 0; k < x_m.size(); ++k) cm[k] = 100.0 * x_m[k];
+  SegmentOptions o = opt;
+  o.dead_band_deg = dead_band_cm;
+  std::vector<CapturedSegment> segs = segment_series(cm, fps, o);
+  for (CapturedSegment& c : segs) {
+    c.start_deg *= 0.01;
+    c.amplitude_deg *= 0.01;
+    c.fit_rms_deg_s *= 0.01;
+  }
+  return segs;
+}
+
+// True when a channel's pieces are one hold at 0 (nothing worth storing).
+bool trivial(const std::vector<CapturedSegment>& segs) {
+  for (const CapturedSegment& c : segs)
+    if (c.actionlet || std::abs(c.start_deg) > 1e-12) return false;
+  return true;
+}
+
+// Horizontal pelvis path of a clip relative to frame 0, turned by −yaw0_deg (x, z per frame).
+std::vector<Vec2> horizontal_path(const Clip& c, double yaw0_deg) {
+  const double y = deg_to_rad(yaw0_deg);
+  std::vector<Vec2> out(static_cast<std::size_t>(c.frames));
+  const Vec3 o = c.root.front().position_m;
+  for (int k = 0; k < c.frames; ++k) {
+    const Vec3 d = c.root[static_cast<std::size_t>(k)].position_m - o;
+    // Heading-frame components at yaw0 (forward = (sin, cos), lateral = (cos, −sin)), which are
+    // the world z and x of a clip that starts facing yaw 0.
+    const double fwd = std::sin(y) * d.x + std::cos(y) * d.z;
+    const double lat = std::cos(y) * d.x - std::sin(y) * d.z;
+    out[static_cast<std::size_t>(k)] = Vec2(lat, fwd);
+  }
+  return out;
+}
+
+double path_rms(const std::vector<Vec2>& a, const std::vector<Vec2>& b) {
+  const std::size_t n = std::min(a.size(), b.size());
+  double sum = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const Vec2 d = a[k] - b[k];
+    sum += d.x * d.x + d.y * d.y;
+  }
+  return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
+}
+
 }  // namespace
 
 std::vector<double> lowpass_zero_phase(std::span<const double> x, double fps, double cutoff_hz) {
@@ -530,6 +585,29 @@ Channel CaptureFit::channel(int dof) const {
 }
 Channel CaptureFit::yaw_channel() const { return channel_of(yaw); }
 
+const std::vector<CapturedSegment>& CaptureFit::root_segments(RootChannel c) const {
+  static const std::vector<CapturedSegment> kNone;
+  switch (c) {
+    case RootChannel::kForward:
+      return forward;
+    case RootChannel::kLateral:
+      return lateral;
+    case RootChannel::kUp:
+      return up;
+    case RootChannel::kYaw:
+      return yaw;
+    case RootChannel::kTilt:
+      return pelvis[0];
+    case RootChannel::kObliquity:
+      return pelvis[1];
+    case RootChannel::kRotation:
+      return pelvis[2];
+  }
+  return kNone;
+}
+
+Channel CaptureFit::root_channel(RootChannel c) const { return channel_of(root_segments(c)); }
+
 int CaptureFit::actionlet_count() const {
   int n = 0;
   for (const auto& d : dofs)
@@ -555,6 +633,11 @@ Result<CaptureFit> segment_and_fit(const Clip& captured, const SegmentOptions& o
     return fail("segmentation.rest_rate_deg_s", fmt::format("{} must be > 0", opt.rest_rate_deg_s));
   if (!(opt.min_silence_s > 0))
     return fail("segmentation.min_silence_s", fmt::format("{} must be > 0", opt.min_silence_s));
+  if (!(opt.up_dead_zone_m >= 0))
+    return fail("segmentation.up_dead_zone_m", fmt::format("{} must be ≥ 0", opt.up_dead_zone_m));
+  if (!(opt.floor_percentile >= 0 && opt.floor_percentile <= 50))
+    return fail("segmentation.floor_percentile",
+                fmt::format("{} must be in [0, 50]", opt.floor_percentile));
 
   CaptureFit fit;
   fit.fps = captured.fps;
@@ -576,7 +659,126 @@ Result<CaptureFit> segment_and_fit(const Clip& captured, const SegmentOptions& o
     series[k] = captured.root[k].yaw_deg - captured.root[0].yaw_deg;
   fit.yaw = segment_series(series, captured.fps, opt);
   measure(fit.yaw, series, captured.fps);
+  for (int p = 0; p < 3; ++p) {
+    for (std::size_t k = 0; k < n; ++k) {
+      const RootState& r = captured.root[k];
+      series[k] = p == 0 ? r.tilt_deg : p == 1 ? r.obliquity_deg : r.rotation_deg;
+    }
+    fit.pelvis[p] = segment_series(series, captured.fps, opt);
+    fit.pelvis_rms_deg[p] =
+        std::sqrt(measure(fit.pelvis[p], series, captured.fps) / static_cast<double>(n));
+  }
+  // Flight height: our model's lowest foot point above the floor, less a dead zone for the noise
+  // of a standing foot. The floor is a low percentile, robust to a few frames of a sinking foot.
+  std::vector<double> lowest(n);
+  for (std::size_t k = 0; k < n; ++k)
+    lowest[k] =
+        captured.root[k].position_m.y + lowest_foot_height_m(captured.angles(static_cast<int>(k)),
+                                                             captured.height_m, captured.root[k]);
+  std::vector<double> sorted = lowest;
+  const std::size_t q = std::min(
+      n - 1, static_cast<std::size_t>(
+                 std::floor(opt.floor_percentile / 100.0 * static_cast<double>(n - 1) + 0.5)));
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(q), sorted.end());
+  fit.floor_m = sorted[q];
+  for (std::size_t k = 0; k < n; ++k) {
+    series[k] = std::max(0.0, lowest[k] - fit.floor_m - opt.up_dead_zone_m);
+    fit.travel.flight_max_m = std::max(fit.travel.flight_max_m, series[k]);
+  }
+  fit.up = segment_metres(series, captured.fps, opt, opt.dead_band_deg);
+  // A value a hair above the floor would make the root solve think the body flies: such values
+  // become 0 (the amplitudes follow, so the pieces stay contiguous).
+  {
+    double value = 0.0;
+    for (CapturedSegment& c : fit.up) {
+      c.start_deg = value;
+      if (!c.actionlet) continue;
+      double end = value + c.amplitude_deg;
+      if (end < 1e-3) end = 0.0;
+      c.amplitude_deg = end - value;
+      if (std::abs(c.amplitude_deg) < 1e-9) {
+        c.actionlet = false;
+        c.amplitude_deg = 0.0;
+      }
+      value = end;
+    }
+  }
+  fit.up_rms_m = std::sqrt(measure(fit.up, series, captured.fps) / static_cast<double>(n));
   return fit;
+}
+
+Status fit_root_travel(const Clip& captured, CaptureFit& fit, const SegmentOptions& opt) {
+  const std::string ctx = fmt::format("clip '{}': root travel", captured.name);
+  if (captured.frames != fit.frames || captured.root.size() != static_cast<std::size_t>(fit.frames))
+    return fail(ctx,
+                fmt::format("the fit has {} frames, the clip {}", fit.frames, captured.frames));
+  if (!(opt.travel_dead_band_m > 0))
+    return fail("segmentation.travel_dead_band_m",
+                fmt::format("{} must be > 0", opt.travel_dead_band_m));
+  fit.forward.clear();
+  fit.lateral.clear();
+  auto compiled = [&]() -> Result<Clip> {
+    const Database db = captured_database(fit, "captured", "fit", "", false);
+    Result<Action> action = build_action(db, db.actions.front());
+    if (!action.ok()) return action.error();
+    CompileOptions co;
+    co.fps = captured.fps;
+    co.height_m = captured.height_m;
+    return compile(*action, co);
+  };
+  const std::size_t n = static_cast<std::size_t>(captured.frames);
+  const std::vector<Vec2> want = horizontal_path(captured, captured.root.front().yaw_deg);
+  Result<Clip> c = compiled();
+  if (!c.ok()) return c.error();
+  std::vector<Vec2> got = horizontal_path(*c, 0.0);
+  fit.travel.captured_m = glm::length(want.back());
+  fit.travel.solved_m = glm::length(got.back());
+  fit.travel.solved_rms_m = path_rms(want, got);
+  // The root solve adds root.forward/lateral increments along the heading to what the feet give
+  // (sim/clip.h), so the difference's increments along the compiled heading are what to add. The
+  // solve's starting velocity depends a little on them, hence a few rounds on what remains.
+  std::vector<double> fwd(n, 0.0), lat(n, 0.0);
+  constexpr int kRounds = 3;
+  double best_rms = fit.travel.solved_rms_m;
+  std::vector<CapturedSegment> best_forward, best_lateral;
+  for (int round = 0; round < kRounds; ++round) {
+    double f = 0, l = 0, largest = 0;
+    for (std::size_t k = 1; k < n; ++k) {
+      const Vec2 d = (want[k] - got[k]) - (want[k - 1] - got[k - 1]);
+      const double y = deg_to_rad(0.5 * (c->root[k].yaw_deg + c->root[k - 1].yaw_deg));
+      f += std::sin(y) * d.x + std::cos(y) * d.y;
+      l += std::cos(y) * d.x - std::sin(y) * d.y;
+      fwd[k] += f;
+      lat[k] += l;
+      largest = std::max({largest, std::abs(fwd[k]), std::abs(lat[k])});
+    }
+    if (round == 0 && largest < opt.travel_dead_band_m) break;
+    const double band_cm = 100.0 * opt.travel_dead_band_m;
+    fit.forward = segment_metres(fwd, captured.fps, opt, band_cm);
+    fit.lateral = segment_metres(lat, captured.fps, opt, band_cm);
+    if (trivial(fit.forward)) fit.forward.clear();
+    if (trivial(fit.lateral)) fit.lateral.clear();
+    Result<Clip> next = compiled();
+    if (!next.ok()) return next.error();
+    std::vector<Vec2> next_got = horizontal_path(*next, 0.0);
+    const double rms = path_rms(want, next_got);
+    // Flight phases carry the stance velocity, so a correction is not always taken 1:1: keep
+    // the best round (never worse than the feet alone).
+    if (rms >= best_rms) break;
+    best_rms = rms;
+    best_forward = fit.forward;
+    best_lateral = fit.lateral;
+    c = std::move(next);
+    got = std::move(next_got);
+  }
+  fit.forward = best_forward;
+  fit.lateral = best_lateral;
+  fit.travel.compiled_m = glm::length(got.back());
+  fit.travel.compiled_rms_m = path_rms(want, got);
+  double top = c->root.front().position_m.y;
+  for (const RootState& r : c->root) top = std::max(top, r.position_m.y);
+  fit.travel.rise_m = top - c->root.front().position_m.y;
+  return Ok{};
 }
 
 Clip with_segments(const Clip& captured, const CaptureFit& fit) {
@@ -584,7 +786,11 @@ Clip with_segments(const Clip& captured, const CaptureFit& fit) {
   c.segments.clear();
   for (int d = 0; d < kDofCount; ++d)
     append_segments(c.segments, fit.dofs[d], std::string(dofs()[d].name), captured.name);
-  append_segments(c.segments, fit.yaw, "root.yaw", captured.name);
+  for (int r = 0; r < kRootChannelCount; ++r) {
+    const std::vector<CapturedSegment>& segs = fit.root_segments(static_cast<RootChannel>(r));
+    if (!segs.empty())
+      append_segments(c.segments, segs, std::string(root_channel_name(r)), captured.name);
+  }
   return c;
 }
 
@@ -629,13 +835,24 @@ Database captured_database(const CaptureFit& fit, const std::string& action,
     db.units.push_back(std::move(u));
     a.uses.push_back({db.units.back().name, 0.0, false, 1.0});
   }
-  UnitDesc heading;
-  heading.name = fmt::format("{}_heading", prefix);
-  heading.type = UnitType::kGroup;
-  heading.channels.push_back(
-      channel_desc(kDofCount + static_cast<int>(RootChannel::kYaw), fit.yaw));
-  db.units.push_back(std::move(heading));
-  a.uses.push_back({db.units.back().name, 0.0, false, 1.0});
+  auto group = [&](const char* suffix, std::initializer_list<RootChannel> channels) {
+    UnitDesc u;
+    u.name = fmt::format("{}_{}", prefix, suffix);
+    u.type = UnitType::kGroup;
+    for (RootChannel c : channels) {
+      const std::vector<CapturedSegment>& segs = fit.root_segments(c);
+      // Translation channels that never move are not stored (a walk does not fly).
+      if (!is_angle_channel(kDofCount + static_cast<int>(c)) && trivial(segs)) continue;
+      if (segs.empty()) continue;
+      u.channels.push_back(channel_desc(kDofCount + static_cast<int>(c), segs));
+    }
+    if (u.channels.empty()) return;
+    db.units.push_back(std::move(u));
+    a.uses.push_back({db.units.back().name, 0.0, false, 1.0});
+  };
+  group("heading", {RootChannel::kYaw});
+  group("pelvis", {RootChannel::kTilt, RootChannel::kObliquity, RootChannel::kRotation});
+  group("travel", {RootChannel::kUp, RootChannel::kForward, RootChannel::kLateral});
   db.actions.push_back(std::move(a));
   return db;
 }

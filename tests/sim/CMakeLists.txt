@@ -8,7 +8,8 @@ add_executable(sim_tests
   bvh_test.cpp
   mocap_test.cpp
   variation_test.cpp
-  asf_amc_test.cpp)
+  asf_amc_test.cpp
+  captured_root_test.cpp)
 target_link_libraries(sim_tests PRIVATE farm::sim GTest::gtest_main fmt::fmt farm_warnings)
 target_compile_definitions(sim_tests PRIVATE FARM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(sim_tests DISCOVERY_TIMEOUT 60)

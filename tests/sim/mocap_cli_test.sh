@@ -49,6 +49,17 @@ expect_error 2 "--from-bvh: give at least one of" motion --from-bvh "$work/wave.
   grep -q "map 'actionfarm'" "$work/log" && ok || bad "--map auto did not pick actionfarm: $(cat "$work/log")"
 rm -f "$work/wave_auto.json" "$work/log"
 
+# --span BEGIN:END cuts the capture (the wave BVH is 60 fps); bad spans name the flag and value.
+"$bin" import-bvh "$work/wave.bvh" --map actionfarm --span 0.5:1.5 --action wave_cut --out "$work/cut.json" >"$work/log" &&
+  grep -q ": 61 frames at 60 fps" "$work/log" && ok || bad "--span 0.5:1.5 did not keep 61 frames: $(cat "$work/log")"
+grep -q '"duration_s": 1' "$work/cut.json" && ok || bad "--span: action duration is not 1 s"
+rm -f "$work/cut.json" "$work/log"
+expect_error 2 "--span: '1.5' is not BEGIN:END in seconds" import-bvh "$work/wave.bvh" --map actionfarm --span 1.5 --action x --out "$work/x.json"
+expect_error 2 "--span: 'a:b' is not BEGIN:END" import-bvh "$work/wave.bvh" --map actionfarm --span a:b --action x --out "$work/x.json"
+expect_error 2 "--span: '2:1': need 0 ≤ BEGIN < END" import-bvh "$work/wave.bvh" --map actionfarm --span 2:1 --action x --out "$work/x.json"
+expect_error 2 "span 0:1000: END is beyond the capture's last frame" import-bvh "$work/wave.bvh" --map actionfarm --span 0:1000 --action x --out "$work/x.json"
+expect_error 2 "--span: '-1:2': need 0 ≤ BEGIN < END" motion --from-bvh "$work/wave.bvh" --map actionfarm --span -1:2 --out "$work/x.json"
+
 # ASF/AMC: a bad AMC names its line and the value; an AMC without a findable ASF asks for --asf.
 mkdir -p "$work/acclaim"
 printf ':units
@@ -91,6 +102,12 @@ if [ -f "$run_amc" ]; then
   "$bin" motion --from-bvh "$run_amc" --amc-fps 60 --asf "$2/mocap-dev/run/127.asf" --plot "$work/run.png" \
     >"$work/log" && grep -q "332 frames at 60 fps" "$work/log" && ok || bad "motion --from-bvh AMC --amc-fps: $(cat "$work/log")"
   rm -f "$work/run_acclaim.json" "$work/run.png" "$work/log"
+  # A captured jump keeps its flight (root.up) and the summary reports it.
+  "$bin" import-bvh "$2/mocap-dev/jump/13_39.bvh" --span 0.14:1.86 --action jump --out "$work/jump.json" >"$work/log" &&
+    grep -q "flight 0\.[3-9]" "$work/log" && ok || bad "13_39 jump flight: $(cat "$work/log")"
+  grep -q '"root.up"' "$work/jump.json" && ok || bad "13_39 jump: no root.up channel"
+  grep -q '"root.tilt"' "$work/jump.json" && ok || bad "13_39 jump: no pelvis channels"
+  rm -f "$work/jump.json" "$work/log"
 else
   echo "SKIP: $run_amc is absent (../shared/mocap-dev)"
 fi

@@ -682,7 +682,9 @@ TEST(MocapUnits, CapturedUnitsParseBuildAndMutate) {
   const std::string text = database_json(made, "captured from walk.bvh");
   Result<Database> db = parse_database(text, "walk_cmu.json");
   ASSERT_TRUE(db.ok()) << db.error().what();
-  ASSERT_EQ(db->units.size(), 7u);
+  // 6 body parts, heading, pelvis, and travel when the floor estimate leaves some flight.
+  ASSERT_GE(db->units.size(), 8u);
+  ASSERT_NE(db->find_unit("walk_cmu_pelvis"), nullptr);
   ASSERT_NE(db->find_action("walk"), nullptr);
   Result<Action> a = build_action(*db, *db->find_action("walk"));
   ASSERT_TRUE(a.ok()) << a.error().what();

@@ -110,4 +110,9 @@ Result<Action> build_action(const Database& db, const ActionDesc& desc);
 /// The database compiled into the actionfarm binary (assets/actions/vocabulary.json).
 const Database& builtin_database();
 
+/// The captured action units compiled into the binary: every assets/actions/captured/*.json at
+/// build time (CMU motion capture, assets/actions/captured/README.md), merged in file-name order;
+/// empty when the build had none. Parsed once, on first use; thread-safe.
+const Database& builtin_captured_database();
+
 }  // namespace farm::sim

@@ -155,6 +155,12 @@ struct CaptureReadOptions {
 /// error naming the AMC and asking for `--asf FILE` otherwise.
 Result<std::filesystem::path> find_asf_for_amc(const std::filesystem::path& amc_path);
 
+/// The frames of `motion` inside [begin_s, end_s] (frame k at k / fps; the first kept frame is
+/// the first at or after begin_s, the last the last at or before end_s), as a motion of its own.
+/// Fails, naming the source and the span, when begin_s < 0, end_s ≤ begin_s, end_s is beyond the
+/// last frame (by more than half a frame) or fewer than 2 frames remain.
+Result<BvhMotion> cut_capture(const BvhMotion& motion, double begin_s, double end_s);
+
 /// Reads a capture by its extension (case-insensitive): `.bvh` → read_bvh_motion(), `.amc` →
 /// read_asf_amc() with `options.asf_path` or find_asf_for_amc(); anything else is an error.
 Result<BvhMotion> read_capture(const std::filesystem::path& path,
@@ -241,6 +247,14 @@ struct SegmentOptions {
   double dead_band_deg = 2.0;    ///< a reversal smaller than this is noise, not a new actionlet
   double rest_rate_deg_s = 8.0;  ///< slower than this (smoothed) is "not moving"
   double min_silence_s = 0.1;    ///< a rest shorter than this is not a silence
+  /// root.up: foot heights within this of the floor are ground contact (mocap noise while
+  /// standing), and flight height is measured from floor + dead zone, metres (≥ 0).
+  double up_dead_zone_m = 0.02;
+  /// root.up: the floor is this percentile of the lowest foot point over the clip (0–50).
+  double floor_percentile = 5.0;
+  /// root.up, root.forward, root.lateral are segmented in centimetres with dead_band_deg and
+  /// rest_rate_deg_s read as cm and cm/s; root.forward/lateral use this dead band instead (m).
+  double travel_dead_band_m = 0.03;
 };
 
 /// One piece of a segmented DOF.
@@ -255,12 +269,35 @@ struct CapturedSegment {
   double fit_rms_deg = 0.0;    ///< angle residual of the re-synthesis over the piece
 };
 
+/// How the compiled captured action travels compared with the capture (fit_root_travel()).
+struct TravelReport {
+  double captured_m = 0.0;      ///< horizontal pelvis displacement, first to last frame
+  double solved_m = 0.0;        ///< the same, compiled from the feet alone (no forward/lateral)
+  double compiled_m = 0.0;      ///< the same, compiled with the fitted forward/lateral actionlets
+  double solved_rms_m = 0.0;    ///< RMS horizontal distance captured vs solved path (per frame)
+  double compiled_rms_m = 0.0;  ///< RMS horizontal distance captured vs compiled path
+  double flight_max_m = 0.0;    ///< highest captured flight (root.up before fitting)
+  double rise_m = 0.0;          ///< compiled pelvis: highest point minus its height on frame 0
+};
+
 /// The segmented and fitted clip.
 struct CaptureFit {
   double fps = 0.0;
   int frames = 0;
   std::array<std::vector<CapturedSegment>, kDofCount> dofs;  ///< contiguous, [0, (frames−1)/fps]
   std::vector<CapturedSegment> yaw;  ///< root.yaw relative to frame 0 (deg), the same way
+  /// root.up: flight height of the lowest foot point above floor + dead zone (metres in the
+  /// `_deg` fields), the same way.
+  std::vector<CapturedSegment> up;
+  /// root.tilt, root.obliquity, root.rotation (deg) as retargeted from the capture's hips.
+  std::array<std::vector<CapturedSegment>, 3> pelvis;
+  /// root.forward and root.lateral corrections (metres in the `_deg` fields), filled by
+  /// fit_root_travel(); empty when the solved path already follows the capture.
+  std::vector<CapturedSegment> forward, lateral;
+  double floor_m = 0.0;                         ///< floor height found for root.up (capture world)
+  double up_rms_m = 0.0;                        ///< re-synthesis error of root.up
+  std::array<double, 3> pelvis_rms_deg{};       ///< re-synthesis error of the pelvis channels
+  TravelReport travel;                          ///< filled by fit_root_travel()
   std::array<double, kDofCount> dof_rms_deg{};  ///< re-synthesis error per DOF (deg)
   double rms_deg = 0.0;                         ///< over all DOFs and frames
   double legs_rms_deg = 0.0;                    ///< over the 10 leg DOFs (y12–y21)
@@ -269,15 +306,30 @@ struct CaptureFit {
   [[nodiscard]] Channel channel(int dof) const;
   /// The re-synthesised root.yaw (relative to frame 0).
   [[nodiscard]] Channel yaw_channel() const;
+  /// The re-synthesised root channel `c` (yaw, up, pelvis; forward/lateral once fitted).
+  [[nodiscard]] Channel root_channel(RootChannel c) const;
+  /// The fitted segments of root channel `c` (empty for a channel not fitted).
+  [[nodiscard]] const std::vector<CapturedSegment>& root_segments(RootChannel c) const;
   /// Number of actionlets over all DOFs.
   [[nodiscard]] int actionlet_count() const;
 };
 
 /// Segments every DOF of `captured` into actionlets and silences and fits Eq. 1 to each
 /// actionlet (amplitude = the displacement between its zero-velocity points; duration and T by
-/// least squares on velocity); then re-synthesises and measures the RMS angle errors. Fails on
-/// options out of range or a clip with fewer than 2 frames.
+/// least squares on velocity); then re-synthesises and measures the RMS angle errors. root.yaw,
+/// the pelvis channels and root.up (the flight height: our model's lowest foot point, by forward
+/// kinematics of the captured angles and root, above the floor percentile plus the dead zone) are
+/// segmented the same way. Fails on options out of range or a clip with fewer than 2 frames.
 Result<CaptureFit> segment_and_fit(const Clip& captured, const SegmentOptions& options = {});
+
+/// Fits root.forward/root.lateral so that the compiled captured action travels like the capture:
+/// compiles captured_database(fit) at the capture's fps and stature, takes the horizontal
+/// difference between the captured pelvis path (turned so that frame 0 faces yaw 0) and the
+/// solved one, expresses its increments along the compiled heading, integrates them and segments
+/// them like the other channels (dead band `travel_dead_band_m`); repeated three times on the
+/// remaining difference. Leaves them empty when the difference never exceeds the dead band.
+/// Fills `fit.travel`. Fails when the captured units do not build or compile.
+Status fit_root_travel(const Clip& captured, CaptureFit& fit, const SegmentOptions& options = {});
 
 /// `captured` with its angles and rates replaced by the re-synthesis and its segments by the
 /// fitted pieces (unit "captured").
@@ -286,7 +338,10 @@ Clip resynthesize(const Clip& captured, const CaptureFit& fit);
 Clip with_segments(const Clip& captured, const CaptureFit& fit);
 
 /// The fitted actionlets as action units — `<prefix>_l_leg`, `_r_leg` (limb), `_l_arm`, `_r_arm`
-/// (limb), `_torso`, `_head` (joint), `_heading` (group: root.yaw), not periodic — and one action
+/// (limb), `_torso`, `_head` (joint), `_heading` (group: root.yaw), `_pelvis` (group: root.tilt,
+/// root.obliquity, root.rotation) and, when the clip leaves the ground or its travel was
+/// corrected, `_travel` (group: root.up, root.forward, root.lateral, the channels that move),
+/// not periodic — and one action
 /// `action` placing them all at 0 s, lasting the clip. The result parses back with parse_database()
 /// and builds.
 Database captured_database(const CaptureFit& fit, const std::string& action,

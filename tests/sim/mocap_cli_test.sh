@@ -60,6 +60,16 @@ expect_error 2 "--span: '2:1': need 0 ≤ BEGIN < END" import-bvh "$work/wave.bv
 expect_error 2 "span 0:1000: END is beyond the capture's last frame" import-bvh "$work/wave.bvh" --map actionfarm --span 0:1000 --action x --out "$work/x.json"
 expect_error 2 "--span: '-1:2': need 0 ≤ BEGIN < END" motion --from-bvh "$work/wave.bvh" --map actionfarm --span -1:2 --out "$work/x.json"
 
+# The shipped captured units are compiled in: `--source captured` works from any directory, and
+# mutation mixes them with authored actionlets.
+(cd "$work" && "$bin" motion --action walk --source captured --fps 30 --out w.json >/dev/null) &&
+  grep -q '"unit": "walk_c05_01_l_leg' "$work/w.json" && ok || bad "built-in captured walk from $work"
+"$bin" motion --action jump --source captured --mutate --seed 5 --fps 30 --out "$work/j.json" >/dev/null &&
+  grep -q '"dof": "root.up"' "$work/j.json" && ok || bad "captured jump lacks root.up"
+"$bin" motion --action walk --source captured --captured "$work/nothing.json" --out "$work/x.json" 2>/dev/null &&
+  bad "--captured FILE must override the built-in units" || ok
+rm -f "$work/w.json" "$work/j.json"
+
 # ASF/AMC: a bad AMC names its line and the value; an AMC without a findable ASF asks for --asf.
 mkdir -p "$work/acclaim"
 printf ':units

@@ -185,7 +185,8 @@ expect_error 2 "m_frames.json: frames: 0 must be ≥ 1" cameras --motion "$work/
 bad_motion m_angle "j['angles_deg'][2][3] = 400"
 expect_error 2 "m_angle.json: angles_deg[2][3]: l_shoulder.flexion = 400 deg is outside its range [-60, 180] deg" render --motion "$work/m_angle.json" --out "$work/r"
 bad_motion m_label "j['labels'][0]['end_frame'] = 500"
-expect_error 2 "m_label.json: labels[0]: frames [0, 500) are not a span of [0, 27)" render --motion "$work/m_label.json" --out "$work/r"
+kick_frames=$(python3 -c "import json, sys; print(json.load(open(sys.argv[1]))['frames'])" "$work/kick.json")
+expect_error 2 "m_label.json: labels[0]: frames [0, 500) are not a span of [0, $kick_frames)" render --motion "$work/m_label.json" --out "$work/r"
 expect_error 2 "no_such.json" actions --db "$work/no_such.json"
 expect_error 2 "girth" make-humanoid --girth 3 --out "$work/x.glb"
 expect_error 2 "frame 99" pose --motion "$work/kick.json" --frame 99 --out "$work/x.glb"

@@ -241,16 +241,18 @@ TEST(Farm, LosslessAndOverlayVideos) {
 }
 
 // The flow QA: the farm records it in labels.json; verify re-runs it on kept EXR frames and
-// catches frames whose flow belongs to other frames (here: the EXR files in reverse order).
+// catches frames whose flow belongs to other frames (here: the EXR files in reverse order). An
+// action done in place (a squat going down), so that the reversed frames still put the body under
+// the labelled joints and the flow there can be judged.
 TEST(Farm, VerifyChecksTheFlowOfKeptExrFrames) {
   const fs::path root = temp_dir("flow");
   std::ofstream(root / "spec.json") << R"({
     "format": "actionfarm.corpus", "version": 1, "name": "flow", "seed": 3,
-    "actions": ["walk"], "clips_per_action": 1, "fps": 15, "max_frames": 12,
+    "actions": ["squat"], "clips_per_action": 1, "fps": 15, "max_frames": 12,
     "camera": {"sampler": {"margin_px": 4}}, "outputs": {"exr": true},
     "render": {"width": 160, "height": 120, "spp": 1, "bounces": 0}})";
   ASSERT_EQ(farm(root / "spec.json", root / "out", 2).rendered, 1);
-  const fs::path clip = root / "out" / "clips" / "walk_000000";
+  const fs::path clip = root / "out" / "clips" / "squat_000000";
   const json labels = load(clip / "labels.json");
   ASSERT_GE(labels["qa"]["flow_moves"].get<int>(), 20) << "too little motion to judge the flow";
   EXPECT_LT(labels["qa"]["flow_median_error_px"].get<double>(),

@@ -448,16 +448,9 @@ Result<BvhMotion> cut_capture(const BvhMotion& motion, double begin_s, double en
   if (last - first + 1 < 2)
     return fail(ctx,
                 fmt::format("{} frame(s) in the span; need ≥ 2", std::max(0, last - first + 1)));
-  BvhMotion out;
-  out.source = motion.source;
-  out.joints = motion.joints;
-  out.value_count = motion.value_count;
-  out.fps = motion.fps;
-  out.scale_m = motion.scale_m;
-  out.unit = motion.unit;
-  out.rest_height_units = motion.rest_height_units;
-  out.skipped_first_frame = motion.skipped_first_frame;
-  out.format = motion.format;
+  // Every field of the capture but its frames (copying the values and replacing them costs a copy
+  // of the file's numbers, small beside parsing them, and keeps a new field from being dropped).
+  BvhMotion out = motion;
   out.frames = last - first + 1;
   const auto vc = static_cast<std::size_t>(motion.value_count);
   out.values.assign(motion.values.begin() + static_cast<std::ptrdiff_t>(first * vc),

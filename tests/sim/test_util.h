@@ -2,7 +2,11 @@
 /// \file
 /// Helpers shared by the sim tests.
 
+#include <algorithm>
+#include <array>
+#include <cmath>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -33,6 +37,29 @@ inline std::array<Vec3, 4> feet_world(const Clip& clip, int k) {
   std::array<Vec3, 4> feet;
   job.foot_positions(feet);
   return feet;
+}
+
+/// Ground speeds (m/s, sorted) of the feet while they carry the body: on each pair of successive
+/// frames where a foot has a heel or toe point within 5 mm of the ground on both, the speed of its
+/// slowest such point (the one it pivots about). An independent check of sim's
+/// contact_speed_p90(), for the vocabulary's "feet do not skate" guarantee.
+inline std::vector<double> contact_speeds(const Clip& clip) {
+  std::vector<double> speeds;
+  std::array<Vec3, 4> prev{};
+  for (int k = 0; k < clip.frames; ++k) {
+    std::array<Vec3, 4> feet = feet_world(clip, k);
+    for (int foot = 0; k > 0 && foot < 2; ++foot) {
+      double pivot = 1e9;
+      for (int i = 2 * foot; i < 2 * foot + 2; ++i)
+        if (feet[i].y < 0.005 && prev[i].y < 0.005)
+          pivot =
+              std::min(pivot, std::hypot(feet[i].x - prev[i].x, feet[i].z - prev[i].z) * clip.fps);
+      if (pivot < 1e9) speeds.push_back(pivot);
+    }
+    prev = feet;
+  }
+  std::sort(speeds.begin(), speeds.end());
+  return speeds;
 }
 
 /// C0/C1 at every segment boundary of every channel (analytic values and rates), and a

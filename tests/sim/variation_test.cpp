@@ -225,28 +225,16 @@ TEST_P(EveryMutatedAction, KeepsEveryGuarantee) {
     ASSERT_TRUE(check_limits(m.action, what).ok()) << check_limits(m.action, what).error().what();
     Result<Clip> clip = compile(m.action, CompileOptions{.fps = 60});
     ASSERT_TRUE(clip.ok());
-    std::vector<double> speeds;
-    std::array<Vec3, 4> prev{};
     double lowest_overall = 1e9;
     for (int k = 0; k < clip->frames; ++k) {
-      std::array<Vec3, 4> feet = test::feet_world(*clip, k);
       double lowest = 1e9;
-      for (const Vec3& f : feet) lowest = std::min(lowest, f.y);
+      for (const Vec3& f : test::feet_world(*clip, k)) lowest = std::min(lowest, f.y);
       ASSERT_GE(lowest, -1e-9) << what << " frame " << k;
       lowest_overall = std::min(lowest_overall, lowest);
-      for (int foot = 0; k > 0 && foot < 2; ++foot) {
-        double pivot = 1e9;
-        for (int i = 2 * foot; i < 2 * foot + 2; ++i)
-          if (feet[i].y < 0.005 && prev[i].y < 0.005)
-            pivot = std::min(pivot,
-                             std::hypot(feet[i].x - prev[i].x, feet[i].z - prev[i].z) * clip->fps);
-        if (pivot < 1e9) speeds.push_back(pivot);
-      }
-      prev = feet;
     }
     EXPECT_NEAR(lowest_overall, 0.0, 1e-9) << what;
+    const std::vector<double> speeds = test::contact_speeds(*clip);
     ASSERT_FALSE(speeds.empty());
-    std::sort(speeds.begin(), speeds.end());
     EXPECT_LT(speeds[speeds.size() * 9 / 10], 0.3) << what << ": p90 contact speed, m/s";
   }
 }

@@ -86,22 +86,8 @@ TEST_P(EveryAction, StaysOnTheGroundAndInsideTheLimits) {
 TEST_P(EveryAction, FeetDoNotSkateOnTheGround) {
   Result<Clip> clip = compile(test::built(GetParam()), CompileOptions{.fps = 60});
   ASSERT_TRUE(clip.ok());
-  std::vector<double> speeds;
-  std::array<Vec3, 4> prev{};
-  for (int k = 0; k < clip->frames; ++k) {
-    std::array<Vec3, 4> feet = test::feet_world(*clip, k);
-    for (int foot = 0; k > 0 && foot < 2; ++foot) {
-      double pivot = 1e9;
-      for (int i = 2 * foot; i < 2 * foot + 2; ++i)
-        if (feet[i].y < 0.005 && prev[i].y < 0.005)
-          pivot =
-              std::min(pivot, std::hypot(feet[i].x - prev[i].x, feet[i].z - prev[i].z) * clip->fps);
-      if (pivot < 1e9) speeds.push_back(pivot);
-    }
-    prev = feet;
-  }
+  const std::vector<double> speeds = test::contact_speeds(*clip);
   ASSERT_FALSE(speeds.empty());
-  std::sort(speeds.begin(), speeds.end());
   EXPECT_LT(speeds[speeds.size() * 9 / 10], 0.3) << "90th percentile of contact speeds, m/s";
 }
 

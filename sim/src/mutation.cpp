@@ -1,6 +1,7 @@
 #include <farm/sim/mutation.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <map>
 #include <set>
@@ -17,6 +18,62 @@ namespace {
 // Mirror-normalised channel key: left and right DOFs share amplitude scales so a mirrored unit
 // and its pose stay consistent.
 int norm_channel(int c) { return c < kDofCount ? std::min(c, mirror_dof(c)) : c; }
+
+// The DOFs whose amplitudes scale together: left and right alike, and a leg's knee and ankle
+// with its hip flexion. A flat foot on the ground needs ankle ≈ knee − hip flexion; scaling the
+// three apart rolls the planted foot onto its heel or toe and the body slides with it (a squat
+// or a jump travelled 0.3–0.5 m/s where real ones stay over their feet).
+int scale_channel(int c) {
+  static const std::array<std::pair<int, int>, 4> chain{{
+      {find_dof("l_knee.flexion"), find_dof("l_hip.flexion")},
+      {find_dof("l_ankle.flexion"), find_dof("l_hip.flexion")},
+      {find_dof("r_knee.flexion"), find_dof("l_hip.flexion")},
+      {find_dof("r_ankle.flexion"), find_dof("l_hip.flexion")},
+  }};
+  for (const auto& [dof, to] : chain)
+    if (c == dof) return to;
+  return norm_channel(c);
+}
+
+// Gives a leg's knee and ankle actionlets the velocity shape and T of the hip flexion actionlet
+// that spans the same time in the same unit, so that a swap or a T jitter drawn for the hip moves
+// the three joints of the leg together (the foot stays flat where the authored one was).
+void couple_leg_chains(UnitDesc& u) {
+  for (const char* side : {"l", "r"}) {
+    const int hip = find_dof(fmt::format("{}_hip.flexion", side).c_str());
+    const ChannelDesc* h = nullptr;
+    for (const ChannelDesc& ch : u.channels)
+      if (ch.channel == hip) h = &ch;
+    if (!h) continue;
+    struct Span {
+      double t0, t1;
+      Shape shape;
+      double T;
+    };
+    std::vector<Span> spans;
+    double t = 0;
+    for (const SegmentDesc& seg : h->segments) {
+      if (seg.kind == SegmentKind::kActionlet)
+        spans.push_back({t, t + seg.duration_s, seg.shape, seg.T});
+      t += seg.duration_s;
+    }
+    for (ChannelDesc& ch : u.channels) {
+      if (ch.channel != find_dof(fmt::format("{}_knee.flexion", side).c_str()) &&
+          ch.channel != find_dof(fmt::format("{}_ankle.flexion", side).c_str()))
+        continue;
+      double tc = 0;
+      for (SegmentDesc& seg : ch.segments) {
+        if (seg.kind == SegmentKind::kActionlet)
+          for (const Span& sp : spans)
+            if (std::abs(sp.t0 - tc) < 1e-6 && std::abs(sp.t1 - (tc + seg.duration_s)) < 1e-6) {
+              seg.shape = sp.shape;
+              seg.T = sp.T;
+            }
+        tc += seg.duration_s;
+      }
+    }
+  }
+}
 
 struct Velocity {
   Shape shape;
@@ -78,12 +135,14 @@ bool at_rest(const Channel& ch) {
 
 // Posture of one performer: offsets (deg) of the DOFs at rest, drawn once per clip. A relaxed
 // stance has soft knees with the hips and ankles following (feet stay flat), a slight trunk lean,
-// a head that is not exactly level and arms that hang a little out and bent.
+// a head that is not exactly level and arms that hang a little out and bent. The knees are those
+// of the dev set's standing performers (25–29° median while waving or turning, 33–43° at walking
+// mid-stance, read from the captures' own skeletons, not only after retargeting).
 void apply_posture(ActionDesc& d, const Action& authored, double scale, Pcg32& rng,
                    std::vector<MutationRecord>& records) {
   std::array<double, kDofCount> off{};
   auto dof = [](const char* n) { return find_dof(n); };
-  const double knee = rng.uniform(0.0, 16.0);
+  const double knee = rng.uniform(6.0, 30.0);
   for (const char* side : {"l", "r"}) {
     const double k = std::max(0.0, knee + rng.uniform(-2.0, 2.0));
     off[dof(fmt::format("{}_knee.flexion", side).c_str())] += k;
@@ -177,7 +236,7 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
     for (int c = 0; c < kChannelCount; ++c) scale[c] = 1.0;
     for (int c = 0; c < kChannelCount; ++c)
       if (norm_channel(c) == c) scale[c] = 1.0 + jitter(rng, s * opt.amplitude_jitter);
-    for (int c = 0; c < kChannelCount; ++c) scale[c] = scale[norm_channel(c)];
+    for (int c = 0; c < kChannelCount; ++c) scale[c] = scale[scale_channel(c)];
 
     for (const std::string& name : used) {
       UnitDesc u = *db.find_unit(name);
@@ -207,6 +266,7 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
           seg.T = T;
         }
       }
+      couple_leg_chains(u);
       m.units.units.push_back(std::move(u));
     }
     for (int d = 0; d < kDofCount; ++d) m.desc.pose[d] *= scale[d];

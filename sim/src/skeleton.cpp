@@ -34,7 +34,11 @@ constexpr std::array<JointInfo, kJointCount> kJoints{{
 }};
 
 // Ranges of motion: American Academy of Orthopaedic Surgeons, "Joint Motion: Method of Measuring
-// and Recording" (1965), as tabulated in Norkin & White, "Measurement of Joint Motion", 5th ed.
+// and Recording" (1965), as tabulated in Norkin & White, "Measurement of Joint Motion", 5th ed.,
+// except knee flexion and ankle dorsiflexion, whose AAOS values (135°, 20°) are active,
+// non-weight-bearing ranges: loaded, in a deep squat or a lunge, people reach about 150° and 35°
+// (Hemmerich et al., "Hip, knee, and ankle kinematics of high range of motion activities of daily
+// living", J. Orthop. Res. 2006), and the dev set's squats and sit-downs do.
 constexpr std::array<DofInfo, kDofCount> kDofs{{
     // name                    joint axis     sign  min    max    positive
     {"vl5.flexion",             1, Axis::kX, +1, -25,   80, "trunk bends forward"},
@@ -52,13 +56,13 @@ constexpr std::array<DofInfo, kDofCount> kDofs{{
     {"l_hip.flexion",           9, Axis::kX, -1, -30,  120, "thigh forward"},
     {"l_hip.abduction",         9, Axis::kZ, +1, -30,   45, "thigh out to the side"},
     {"l_hip.rotation",          9, Axis::kY, -1, -45,   45, "internal rotation"},
-    {"l_knee.flexion",         10, Axis::kX, +1,   0,  135, "shank backward"},
-    {"l_ankle.flexion",        11, Axis::kX, -1, -50,   20, "dorsiflexion (toes up)"},
+    {"l_knee.flexion",         10, Axis::kX, +1,   0,  150, "shank backward"},
+    {"l_ankle.flexion",        11, Axis::kX, -1, -50,   35, "dorsiflexion (toes up)"},
     {"r_hip.flexion",          12, Axis::kX, -1, -30,  120, "thigh forward"},
     {"r_hip.abduction",        12, Axis::kZ, -1, -30,   45, "thigh out to the side"},
     {"r_hip.rotation",         12, Axis::kY, +1, -45,   45, "internal rotation"},
-    {"r_knee.flexion",         13, Axis::kX, +1,   0,  135, "shank backward"},
-    {"r_ankle.flexion",        14, Axis::kX, -1, -50,   20, "dorsiflexion (toes up)"},
+    {"r_knee.flexion",         13, Axis::kX, +1,   0,  150, "shank backward"},
+    {"r_ankle.flexion",        14, Axis::kX, -1, -50,   35, "dorsiflexion (toes up)"},
 }};
 // clang-format on
 

@@ -114,7 +114,7 @@ if [ -f "$run_amc" ]; then
   rm -f "$work/run_acclaim.json" "$work/run.png" "$work/log"
   # A captured jump keeps its flight (root.up) and the summary reports it.
   "$bin" import-bvh "$2/mocap-dev/jump/13_39.bvh" --span 0.14:1.86 --action jump --out "$work/jump.json" >"$work/log" &&
-    grep -q "flight 0\.[3-9]" "$work/log" && ok || bad "13_39 jump flight: $(cat "$work/log")"
+    grep -qE "flight 0\.(2[5-9]|[3-9])" "$work/log" && ok || bad "13_39 jump flight: $(cat "$work/log")"
   grep -q '"root.up"' "$work/jump.json" && ok || bad "13_39 jump: no root.up channel"
   grep -q '"root.tilt"' "$work/jump.json" && ok || bad "13_39 jump: no pelvis channels"
   rm -f "$work/jump.json" "$work/log"

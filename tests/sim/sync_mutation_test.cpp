@@ -122,6 +122,40 @@ TEST(Mutation, SwapsVelocityFunctionsAndPerturbsParameters) {
   EXPECT_GT(durations.size(), 40u);
 }
 
+// A leg's hip flexion, knee and ankle scale, swap and jitter together, so a foot the authored
+// action keeps flat (ankle = knee − hip flexion, as the squat does from start to bottom) stays
+// flat after mutation: scaled apart by the ±20% amplitude jitter the three would tilt the planted
+// foot by up to ~15° at the bottom of the squat and the body would slide with it.
+TEST(Mutation, ALegsHipKneeAndAnkleMoveTogether) {
+  const Database& db = builtin_database();
+  const int hip = find_dof("l_hip.flexion"), knee = find_dof("l_knee.flexion"),
+            ankle = find_dof("l_ankle.flexion");
+  Action authored = built("squat");
+  const double bottom = 1.0;  // s: the held bottom of the squat
+  const double a = authored.dofs[ankle].eval(bottom).value;
+  ASSERT_NEAR(a, authored.dofs[knee].eval(bottom).value - authored.dofs[hip].eval(bottom).value,
+              1.0);
+  MutationOptions o;
+  o.variation.strength = 0;  // the mutation's own draws only
+  o.posture_scale = 0;
+  double worst = 0, knee_min = 1e9, knee_max = 0;
+  for (std::uint64_t seed = 0; seed < 20; ++seed) {
+    Result<Mutated> m = mutate(db, *db.find_action("squat"), seed, o);
+    ASSERT_TRUE(m.ok());
+    const Action& x = m->action;
+    for (double t = 0; t < 0.55 * x.duration_s; t += 0.01) {
+      const double tilt =
+          x.dofs[ankle].eval(t).value - (x.dofs[knee].eval(t).value - x.dofs[hip].eval(t).value);
+      worst = std::max(worst, std::abs(tilt));
+    }
+    const double k = x.dofs[knee].eval(0.5 * x.duration_s).value;
+    knee_min = std::min(knee_min, k);
+    knee_max = std::max(knee_max, k);
+  }
+  EXPECT_LT(worst, 1.5) << "deg: the planted foot tilts";
+  EXPECT_GT(knee_max - knee_min, 10.0) << "the squat depth really varies";
+}
+
 TEST(Mutation, StrengthZeroReproducesTheAuthoredAction) {
   const Database& db = builtin_database();
   MutationOptions o;

@@ -24,53 +24,31 @@ int norm_channel(int c) { return c < kDofCount ? std::min(c, mirror_dof(c)) : c;
 // three apart rolls the planted foot onto its heel or toe and the body slides with it (a squat
 // or a jump travelled 0.3–0.5 m/s where real ones stay over their feet).
 int scale_channel(int c) {
-  static const std::array<std::pair<int, int>, 4> chain{{
-      {find_dof("l_knee.flexion"), find_dof("l_hip.flexion")},
-      {find_dof("l_ankle.flexion"), find_dof("l_hip.flexion")},
-      {find_dof("r_knee.flexion"), find_dof("l_hip.flexion")},
-      {find_dof("r_ankle.flexion"), find_dof("l_hip.flexion")},
-  }};
-  for (const auto& [dof, to] : chain)
-    if (c == dof) return to;
-  return norm_channel(c);
+  const int hip = leg_chain_hip(c);
+  return norm_channel(hip >= 0 ? hip : c);
 }
 
 // Gives a leg's knee and ankle actionlets the velocity shape and T of the hip flexion actionlet
 // that spans the same time in the same unit, so that a swap or a T jitter drawn for the hip moves
 // the three joints of the leg together (the foot stays flat where the authored one was).
 void couple_leg_chains(UnitDesc& u) {
-  for (const char* side : {"l", "r"}) {
-    const int hip = find_dof(fmt::format("{}_hip.flexion", side).c_str());
-    const ChannelDesc* h = nullptr;
-    for (const ChannelDesc& ch : u.channels)
-      if (ch.channel == hip) h = &ch;
-    if (!h) continue;
-    struct Span {
-      double t0, t1;
-      Shape shape;
-      double T;
-    };
-    std::vector<Span> spans;
+  for (ChannelDesc& ch : u.channels) {
+    const int hip = leg_chain_hip(ch.channel);
+    const auto h = std::find_if(u.channels.begin(), u.channels.end(),
+                                [&](const ChannelDesc& c) { return c.channel == hip; });
+    if (hip < 0 || h == u.channels.end()) continue;
     double t = 0;
-    for (const SegmentDesc& seg : h->segments) {
-      if (seg.kind == SegmentKind::kActionlet)
-        spans.push_back({t, t + seg.duration_s, seg.shape, seg.T});
-      t += seg.duration_s;
-    }
-    for (ChannelDesc& ch : u.channels) {
-      if (ch.channel != find_dof(fmt::format("{}_knee.flexion", side).c_str()) &&
-          ch.channel != find_dof(fmt::format("{}_ankle.flexion", side).c_str()))
-        continue;
-      double tc = 0;
-      for (SegmentDesc& seg : ch.segments) {
-        if (seg.kind == SegmentKind::kActionlet)
-          for (const Span& sp : spans)
-            if (std::abs(sp.t0 - tc) < 1e-6 && std::abs(sp.t1 - (tc + seg.duration_s)) < 1e-6) {
-              seg.shape = sp.shape;
-              seg.T = sp.T;
-            }
-        tc += seg.duration_s;
+    for (SegmentDesc& seg : ch.segments) {
+      double th = 0;
+      for (const SegmentDesc& hs : h->segments) {
+        if (seg.kind == SegmentKind::kActionlet && hs.kind == SegmentKind::kActionlet &&
+            std::abs(th - t) < 1e-6 && std::abs(hs.duration_s - seg.duration_s) < 1e-6) {
+          seg.shape = hs.shape;
+          seg.T = hs.T;
+        }
+        th += hs.duration_s;
       }
+      t += seg.duration_s;
     }
   }
 }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <string>
 
 #include <fmt/format.h>
 #include <glm/gtc/matrix_transform.hpp>
@@ -145,6 +146,21 @@ int mirror_dof(int dof) {
   std::copy_n(n.data(), len, other);
   other[0] = n[0] == 'l' ? 'r' : 'l';
   return find_dof(std::string_view(other, len));
+}
+
+int leg_chain_hip(int dof) {
+  static const std::array<int, kDofCount> hip = [] {
+    std::array<int, kDofCount> h;
+    h.fill(-1);
+    for (const char* side : {"l", "r"}) {
+      const std::string s(side);
+      const int flexion = find_dof(s + "_hip.flexion");
+      h[static_cast<std::size_t>(find_dof(s + "_knee.flexion"))] = flexion;
+      h[static_cast<std::size_t>(find_dof(s + "_ankle.flexion"))] = flexion;
+    }
+    return h;
+  }();
+  return dof >= 0 && dof < kDofCount ? hip[static_cast<std::size_t>(dof)] : -1;
 }
 
 std::span<const int> dof_group(std::string_view name) {

@@ -69,19 +69,6 @@ Segment actionlet(double b, double e, double from, double to, double T, const Se
   return piece_segment(b, e, from, to, T, like);
 }
 
-// The stream of channel c's turning-point jitter: a leg's knee and ankle share their hip
-// flexion's, so that where the three turn together (a squat, a jump's dip) they move together
-// and the planted foot stays flat (ankle ≈ knee − hip flexion).
-int jitter_stream(int c) {
-  for (const char* side : {"l", "r"}) {
-    const int hip = find_dof(fmt::format("{}_hip.flexion", side).c_str());
-    if (c == find_dof(fmt::format("{}_knee.flexion", side).c_str()) ||
-        c == find_dof(fmt::format("{}_ankle.flexion", side).c_str()))
-      return hip;
-  }
-  return c;
-}
-
 bool editable(const Segment& s) {
   if (s.kind == SegmentKind::kSilence) return s.piece.kind == PieceKind::kHold;
   return s.is_whole_actionlet() && s.piece.kind == PieceKind::kProfile;
@@ -341,8 +328,11 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
       ch.segments = std::move(segs);
     }
     if (jitter) {
+      // A leg's knee and ankle draw from their hip flexion's stream: where the three turn
+      // together (a squat, a jump's dip) they move together and the planted foot stays flat.
+      const int hip = leg_chain_hip(c);
       Pcg32 rng(hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kVariationStream, 1,
-                          static_cast<std::uint64_t>(jitter_stream(c))}));
+                          static_cast<std::uint64_t>(hip >= 0 ? hip : c)}));
       jitter_points(ch.segments, out.duration_s, s * o.extreme_jitter, s * o.extreme_jitter_deg,
                     s * o.timing_jitter, lo, hi, rng, rep.moved_points);
     }

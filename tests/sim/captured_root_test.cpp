@@ -22,6 +22,7 @@
 #include <farm/sim/mutation.h>
 #include <farm/sim/skeleton.h>
 
+#include "test_util.h"
 #include "tolerances.h"
 
 namespace farm::sim {
@@ -258,12 +259,7 @@ TEST(CapturedRoot, ShippedCapturedUnitsBuildCompileAndMix) {
   }
   Database mixed = cap;
   for (const UnitDesc& u : builtin_database().units) mixed.units.push_back(u);
-  std::vector<double> captured_T;
-  for (const UnitDesc& u : cap.units)
-    for (const ChannelDesc& ch : u.channels)
-      for (const SegmentDesc& s : ch.segments)
-        if (s.kind == SegmentKind::kActionlet) captured_T.push_back(s.T);
-  std::sort(captured_T.begin(), captured_T.end());
+  const std::vector<double> captured_T = test::actionlet_Ts(cap);
   int took = 0;
   for (std::uint64_t seed = 0; seed < 10; ++seed) {
     MutationOptions mo;
@@ -271,12 +267,7 @@ TEST(CapturedRoot, ShippedCapturedUnitsBuildCompileAndMix) {
     mo.swap_probability = 1;
     Result<Mutated> m = mutate(mixed, *builtin_database().find_action("walk"), seed, mo);
     ASSERT_TRUE(m.ok()) << m.error().what();
-    for (const UnitDesc& u : m->units.units)
-      for (const ChannelDesc& ch : u.channels)
-        for (const SegmentDesc& s : ch.segments)
-          if (s.kind == SegmentKind::kActionlet &&
-              std::binary_search(captured_T.begin(), captured_T.end(), s.T))
-            ++took;
+    took += test::actionlets_with_T(m->units, captured_T);
     // And the captured walk mutates (its own and authored velocity functions).
     Result<Mutated> mc = mutate(mixed, *cap.find_action("walk"), seed);
     ASSERT_TRUE(mc.ok()) << mc.error().what();

@@ -712,23 +712,14 @@ TEST(MocapUnits, CapturedUnitsParseBuildAndMutate) {
   }
   // A mutation of the authored walk can take a captured velocity function.
   bool took_captured = false;
-  std::vector<double> captured_T;
-  for (const UnitDesc& u : db->units)
-    for (const ChannelDesc& ch : u.channels)
-      for (const SegmentDesc& s : ch.segments)
-        if (s.kind == SegmentKind::kActionlet) captured_T.push_back(s.T);
+  const std::vector<double> captured_T = test::actionlet_Ts(*db);
   for (std::uint64_t seed = 0; seed < 20 && !took_captured; ++seed) {
     MutationOptions mo;
     mo.T_jitter = 0;
     mo.swap_probability = 1;
     Result<Mutated> m = mutate(mixed, *builtin_database().find_action("walk"), seed, mo);
     ASSERT_TRUE(m.ok()) << m.error().what();
-    for (const UnitDesc& u : m->units.units)
-      for (const ChannelDesc& ch : u.channels)
-        for (const SegmentDesc& s : ch.segments)
-          if (s.kind == SegmentKind::kActionlet &&
-              std::find(captured_T.begin(), captured_T.end(), s.T) != captured_T.end())
-            took_captured = true;
+    took_captured = test::actionlets_with_T(m->units, captured_T) > 0;
   }
   EXPECT_TRUE(took_captured);
 }

@@ -1,6 +1,7 @@
 // The kinematic model: table invariants, zero pose, conventions of positive angles.
 
 #include <set>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -116,6 +117,18 @@ TEST(Skeleton, LimbsAndGroups) {
   EXPECT_TRUE(dof_group("tail").empty());
   EXPECT_EQ(mirror_dof(find_dof("l_knee.flexion")), find_dof("r_knee.flexion"));
   EXPECT_EQ(mirror_dof(find_dof("vl5.rotation")), find_dof("vl5.rotation"));
+  // The legs' sagittal chains: knee and ankle flexion belong with their own side's hip flexion.
+  for (const char* side : {"l", "r"}) {
+    const std::string s(side);
+    const int hip = find_dof(s + "_hip.flexion");
+    EXPECT_EQ(leg_chain_hip(find_dof(s + "_knee.flexion")), hip) << side;
+    EXPECT_EQ(leg_chain_hip(find_dof(s + "_ankle.flexion")), hip) << side;
+  }
+  int in_chain = 0;
+  for (int d = 0; d < kDofCount; ++d) in_chain += leg_chain_hip(d) >= 0;
+  EXPECT_EQ(in_chain, 4);
+  EXPECT_EQ(leg_chain_hip(-1), -1);
+  EXPECT_EQ(leg_chain_hip(kDofCount), -1);
 }
 
 TEST(Skeleton, HeightScalesPositionsNotAngles) {

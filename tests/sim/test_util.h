@@ -18,6 +18,28 @@
 
 namespace farm::sim::test {
 
+/// The T of every actionlet of `db`'s units, sorted (to recognise where a mutation took them).
+inline std::vector<double> actionlet_Ts(const Database& db) {
+  std::vector<double> Ts;
+  for (const UnitDesc& u : db.units)
+    for (const ChannelDesc& ch : u.channels)
+      for (const SegmentDesc& s : ch.segments)
+        if (s.kind == SegmentKind::kActionlet) Ts.push_back(s.T);
+  std::sort(Ts.begin(), Ts.end());
+  return Ts;
+}
+
+/// How many actionlets of `db`'s units have a T of `sorted_Ts` (actionlet_Ts of another database).
+inline int actionlets_with_T(const Database& db, const std::vector<double>& sorted_Ts) {
+  int n = 0;
+  for (const UnitDesc& u : db.units)
+    for (const ChannelDesc& ch : u.channels)
+      for (const SegmentDesc& s : ch.segments)
+        n += s.kind == SegmentKind::kActionlet &&
+             std::binary_search(sorted_Ts.begin(), sorted_Ts.end(), s.T);
+  return n;
+}
+
 /// Builds a vocabulary action or fails the test.
 inline Action built(const std::string& name) {
   const ActionDesc* d = builtin_database().find_action(name);

@@ -71,6 +71,10 @@ std::optional<Error> check_dof_range(int dof, double deg, const std::string& con
                                      double slack_deg = 0.0);
 /// The mirrored DOF (l_* ↔ r_*), itself for the midline DOFs (vl5, skullbase).
 int mirror_dof(int dof);
+/// The hip flexion DOF of the leg whose knee or ankle flexion `dof` is, or -1 for any other DOF:
+/// the sagittal chain whose angles keep a planted foot flat (ankle ≈ knee − hip flexion), which
+/// mutation and variation perturb as one.
+int leg_chain_hip(int dof);
 
 /// Named DOF groups used by limb units and synchronization ("l_arm", "r_leg", "torso", "head",
 /// "arms", "legs", "body"). Returns an empty span for an unknown name.

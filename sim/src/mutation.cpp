@@ -78,9 +78,9 @@ constexpr std::uint64_t kStyleStream = 0x7374796c;  // "styl"
 double mirror_sign(int d) { return mirror_dof(d) == d && dofs()[d].axis != Axis::kX ? -1.0 : 1.0; }
 
 std::string mirror_name(const std::string& n) {
-  if (n.size() > 2 && n[1] == '_' && (n[0] == 'l' || n[0] == 'r'))
-    return std::string(1, n[0] == 'l' ? 'r' : 'l') + n.substr(1);
-  return n;
+  std::string m = n;
+  if (m.size() > 2 && m[1] == '_' && (m[0] == 'l' || m[0] == 'r')) m[0] = m[0] == 'l' ? 'r' : 'l';
+  return m;
 }
 
 // The same action done with the other side of the body; false when a rule cannot be mirrored

@@ -188,7 +188,7 @@ int run_motion(const MotionArgs& a) {
     plot_dofs.push_back(d);
   }
   if (!a.mocap.from_bvh.empty())
-    return mocap_cli::run_from_bvh(a.mocap, {a.out, a.bvh, a.plot, plot_dofs});
+    return mocap_cli::run_from_bvh(a.mocap, {a.out, a.bvh, a.plot, a.sheet, plot_dofs});
 
   // Jobs: (name, actions to concatenate, outputs).
   struct Job {

@@ -310,10 +310,10 @@ Result<std::optional<sim::Database>> motion_database(const MotionArgs& a,
 }
 
 int run_from_bvh(const MotionArgs& a, const FromBvhOutputs& o) {
-  if (o.json.empty() && o.bvh.empty() && o.plot.empty())
-    return report(fail("--from-bvh", "give at least one of --out, --bvh or --plot"));
-  for (const auto& [flag, path] :
-       {std::pair{"--out", o.json}, std::pair{"--bvh", o.bvh}, std::pair{"--plot", o.plot}})
+  if (o.json.empty() && o.bvh.empty() && o.plot.empty() && o.sheet.empty())
+    return report(fail("--from-bvh", "give at least one of --out, --bvh, --plot or --sheet"));
+  for (const auto& [flag, path] : {std::pair{"--out", o.json}, std::pair{"--bvh", o.bvh},
+                                   std::pair{"--plot", o.plot}, std::pair{"--sheet", o.sheet}})
     if (Status s = check_writable(flag, path); !s.ok()) return report(s.error());
   const std::string name = fs::path(a.from_bvh).stem().string();
   Result<Captured> c = capture(a.from_bvh, a.capture, name);
@@ -342,6 +342,8 @@ int run_from_bvh(const MotionArgs& a, const FromBvhOutputs& o) {
     po.height_px = 400 * static_cast<int>((dofs.size() + 1) / 2) + 100;
     if (Status s = pipeline::plot_curves(clip, o.plot, po); !s.ok()) return report(s.error());
   }
+  if (!o.sheet.empty())
+    if (Status s = pipeline::plot_sheet(clip, o.sheet); !s.ok()) return report(s.error());
   std::printf("%s\n", summary(a.from_bvh, *c).c_str());
   return kExitOk;
 }

@@ -64,12 +64,13 @@ Result<std::optional<sim::Database>> motion_database(const MotionArgs& args,
 
 /// Outputs of motion --from-bvh (paths may be empty).
 struct FromBvhOutputs {
-  std::string json, bvh, plot;
+  std::string json, bvh, plot, sheet;
   std::vector<int> plot_dofs;  ///< DOFs to compare (empty: hips and knees)
 };
 
 /// motion --from-bvh: the retargeted capture as a motion JSON / BVH (with the fitted actionlets as
-/// its segments) and a PNG comparing captured and re-synthesised angles. Returns the exit code.
+/// its segments), a PNG comparing captured and re-synthesised angles and a stick-figure contact
+/// sheet of the retargeted capture. Returns the exit code.
 int run_from_bvh(const MotionArgs& args, const FromBvhOutputs& out);
 
 }  // namespace farm::mocap_cli

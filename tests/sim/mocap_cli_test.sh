@@ -59,6 +59,10 @@ expect_error 2 "--span: 'a:b' is not BEGIN:END" import-bvh "$work/wave.bvh" --ma
 expect_error 2 "--span: '2:1': need 0 ≤ BEGIN < END" import-bvh "$work/wave.bvh" --map actionfarm --span 2:1 --action x --out "$work/x.json"
 expect_error 2 "span 0:1000: END is beyond the capture's last frame" import-bvh "$work/wave.bvh" --map actionfarm --span 0:1000 --action x --out "$work/x.json"
 expect_error 2 "--span: '-1:2': need 0 ≤ BEGIN < END" motion --from-bvh "$work/wave.bvh" --map actionfarm --span -1:2 --out "$work/x.json"
+# motion --from-bvh --sheet: the retargeted capture as a contact sheet, to set beside ours.
+"$bin" motion --from-bvh "$work/wave.bvh" --map actionfarm --sheet "$work/wave_sheet.png" >/dev/null &&
+  head -c 8 "$work/wave_sheet.png" | od -An -c | grep -q 'P   N   G' && ok || bad "--from-bvh --sheet wrote no PNG"
+expect_error 2 "--sheet: directory" motion --from-bvh "$work/wave.bvh" --map actionfarm --sheet "$work/no/s.png"
 
 # The shipped captured units are compiled in: `--source captured` works from any directory, and
 # mutation mixes them with authored actionlets.

@@ -899,6 +899,7 @@ std::string database_json(const Database& db, std::string_view description) {
     ja["description"] = a.description;
     ja["duration_s"] = a.duration_s;
     ja["locomotion"] = a.locomotion;
+    if (a.mirror_probability >= 0) ja["mirror_probability"] = a.mirror_probability;
     ojson pose = ojson::object();
     for (int d = 0; d < kDofCount; ++d)
       if (a.pose[d] != 0) pose[std::string(dofs()[d].name)] = a.pose[d];

@@ -233,6 +233,12 @@ std::optional<Error> parse_action(const json& j, const std::string& ctx, ActionD
   if (!(out.duration_s > 0))
     return fail(r.field("duration_s"), fmt::format("duration {} s must be > 0", out.duration_s));
   FARM_TRY(r.boolean("locomotion", out.locomotion));
+  if (r.has("mirror_probability")) {
+    FARM_TRY(r.number("mirror_probability", out.mirror_probability, true));
+    if (!(out.mirror_probability >= 0 && out.mirror_probability <= 1))
+      return fail(r.field("mirror_probability"),
+                  fmt::format("{} is outside [0, 1]", out.mirror_probability));
+  }
   if (const json* pose = r.take("pose")) {
     if (!pose->is_object())
       return fail(r.field("pose"), "expected an object of DOF name → degrees");

@@ -23,32 +23,112 @@ int norm_channel(int c) { return c < kDofCount ? std::min(c, mirror_dof(c)) : c;
 // with its hip flexion. A flat foot on the ground needs ankle ≈ knee − hip flexion; scaling the
 // three apart rolls the planted foot onto its heel or toe and the body slides with it (a squat
 // or a jump travelled 0.3–0.5 m/s where real ones stay over their feet).
+// The pelvis's anterior tilt scales with the hip flexion too: where an action tilts the pelvis
+// with the feet planted, the hips take the tilt up (ankle = knee − hip flexion + tilt).
+constexpr int kTiltChannel = kDofCount + static_cast<int>(RootChannel::kTilt);
 int scale_channel(int c) {
+  static const int l_hip = find_dof("l_hip.flexion");
+  if (c == kTiltChannel) return norm_channel(l_hip);
   const int hip = leg_chain_hip(c);
   return norm_channel(hip >= 0 ? hip : c);
 }
 
-// Gives a leg's knee and ankle actionlets the velocity shape and T of the hip flexion actionlet
-// that spans the same time in the same unit, so that a swap or a T jitter drawn for the hip moves
-// the three joints of the leg together (the foot stays flat where the authored one was).
-void couple_leg_chains(UnitDesc& u) {
+// Gives a leg's knee and ankle actionlets the velocity shape of the hip flexion actionlet that
+// spans the same time in the same unit, and moves their T by as much as the hip's moved from the
+// authored unit's, so that a swap or a T jitter drawn for the hip moves the three joints of the
+// leg together (the foot stays flat where the authored one was) while an authored lead of the
+// ankle and knee over the hip (a squat's knees going forward first) is kept.
+void couple_leg_chains(UnitDesc& u, const UnitDesc& authored) {
+  auto find = [](const UnitDesc& d, int c) {
+    return std::find_if(d.channels.begin(), d.channels.end(),
+                        [&](const ChannelDesc& x) { return x.channel == c; });
+  };
   for (ChannelDesc& ch : u.channels) {
     const int hip = leg_chain_hip(ch.channel);
-    const auto h = std::find_if(u.channels.begin(), u.channels.end(),
-                                [&](const ChannelDesc& c) { return c.channel == hip; });
-    if (hip < 0 || h == u.channels.end()) continue;
+    const auto h = find(u, hip);
+    const auto h0 = find(authored, hip);
+    const auto c0 = find(authored, ch.channel);
+    if (hip < 0 || h == u.channels.end() || h0 == authored.channels.end() ||
+        c0 == authored.channels.end() || h0->segments.size() != h->segments.size() ||
+        c0->segments.size() != ch.segments.size())
+      continue;
     double t = 0;
-    for (SegmentDesc& seg : ch.segments) {
+    for (std::size_t i = 0; i < ch.segments.size(); ++i) {
+      SegmentDesc& seg = ch.segments[i];
       double th = 0;
-      for (const SegmentDesc& hs : h->segments) {
+      for (std::size_t k = 0; k < h->segments.size(); ++k) {
+        const SegmentDesc& hs = h->segments[k];
         if (seg.kind == SegmentKind::kActionlet && hs.kind == SegmentKind::kActionlet &&
             std::abs(th - t) < 1e-6 && std::abs(hs.duration_s - seg.duration_s) < 1e-6) {
           seg.shape = hs.shape;
-          seg.T = hs.T;
+          const double lead = c0->segments[i].T - h0->segments[k].T;
+          seg.T = lead == 0.0 ? hs.T : std::clamp(hs.T + lead, 0.1, 0.9);
         }
         th += hs.duration_s;
       }
       t += seg.duration_s;
+    }
+  }
+}
+
+// Gives every actionlet of the pelvis's tilt the velocity shape of the hip flexion actionlet
+// (of any unit of the action) that spans the same time, and moves its T by as much as that hip's
+// moved, as couple_leg_chains() does for a knee and an ankle: a tilt the hips take up stays taken
+// up after the draws, so the planted feet stay flat. A tilt unit placed more than once, or an
+// actionlet without such a hip actionlet, keeps its own draws.
+void couple_pelvis_tilt(Database& mutated, const Database& db, const ActionDesc& desc) {
+  struct HipActionlet {
+    double begin_s, duration_s, authored_T;
+    const SegmentDesc* drawn;
+  };
+  std::vector<HipActionlet> hips;
+  const int l_hip = find_dof("l_hip.flexion"), r_hip = find_dof("r_hip.flexion");
+  auto authored_channel = [&](const std::string& unit, int c) -> const ChannelDesc* {
+    const UnitDesc* u = db.find_unit(unit);
+    if (u == nullptr) return nullptr;
+    for (const ChannelDesc& ch : u->channels)
+      if (ch.channel == c) return &ch;
+    return nullptr;
+  };
+  for (const UnitDesc& u : mutated.units)
+    for (const ChannelDesc& ch : u.channels) {
+      if (ch.channel != l_hip && ch.channel != r_hip) continue;
+      const ChannelDesc* a = authored_channel(u.name, ch.channel);
+      if (a == nullptr || a->segments.size() != ch.segments.size()) continue;
+      for (const UnitUse& use : desc.uses) {
+        if (use.unit != u.name) continue;
+        double t = use.at_s;
+        for (std::size_t i = 0; i < ch.segments.size(); ++i) {
+          const SegmentDesc& s = a->segments[i];
+          if (s.kind == SegmentKind::kActionlet)
+            hips.push_back({t, s.duration_s, s.T, &ch.segments[i]});
+          t += s.duration_s;
+        }
+      }
+    }
+  for (UnitDesc& u : mutated.units) {
+    const auto uses = std::count_if(desc.uses.begin(), desc.uses.end(),
+                                    [&](const UnitUse& x) { return x.unit == u.name; });
+    const auto use = std::find_if(desc.uses.begin(), desc.uses.end(),
+                                  [&](const UnitUse& x) { return x.unit == u.name; });
+    if (uses != 1) continue;
+    for (ChannelDesc& ch : u.channels) {
+      if (ch.channel != kTiltChannel) continue;
+      const ChannelDesc* a = authored_channel(u.name, ch.channel);
+      if (a == nullptr || a->segments.size() != ch.segments.size()) continue;
+      double t = use->at_s;
+      for (std::size_t i = 0; i < ch.segments.size(); ++i) {
+        const SegmentDesc& s = a->segments[i];
+        if (s.kind == SegmentKind::kActionlet)
+          for (const HipActionlet& h : hips)
+            if (std::abs(h.begin_s - t) < 1e-6 && std::abs(h.duration_s - s.duration_s) < 1e-6) {
+              const double lead = s.T - h.authored_T;
+              ch.segments[i].shape = h.drawn->shape;
+              ch.segments[i].T = lead == 0.0 ? h.drawn->T : std::clamp(h.drawn->T + lead, 0.1, 0.9);
+              break;
+            }
+        t += s.duration_s;
+      }
     }
   }
 }
@@ -133,6 +213,25 @@ void apply_posture(ActionDesc& d, const Action& authored, double scale, Pcg32& r
   off[dof("vl5.flexion")] += rng.uniform(-2.0, 6.0);
   off[dof("vl5.lateral")] += rng.uniform(-1.5, 1.5);
   off[dof("skullbase.flexion")] += rng.uniform(-4.0, 8.0);
+  // An arm the action does not use is not always left hanging: about one performer in three
+  // holds its hand in front of the belly (elbow bent 75–100°, the upper arm a little forward and
+  // out and turned in 55–70° so the forearm lies across the belly), as the dev set's one-handed
+  // wavers do with the other arm.
+  int held = 0;
+  for (const char* side : {"l", "r"}) {
+    const std::array<int, 4> arm{dof(fmt::format("{}_shoulder.flexion", side).c_str()),
+                                 dof(fmt::format("{}_shoulder.abduction", side).c_str()),
+                                 dof(fmt::format("{}_shoulder.rotation", side).c_str()),
+                                 dof(fmt::format("{}_elbow.flexion", side).c_str())};
+    const bool resting =
+        std::all_of(arm.begin(), arm.end(), [&](int k) { return at_rest(authored.dofs[k]); });
+    const bool hold = rng.uniform() < 0.35;
+    const std::array<double, 4> pose{rng.uniform(5.0, 20.0), rng.uniform(5.0, 15.0),
+                                     rng.uniform(55.0, 70.0), rng.uniform(75.0, 100.0)};
+    if (!resting || !hold) continue;
+    for (std::size_t i = 0; i < arm.size(); ++i) off[arm[i]] += pose[i];
+    ++held;
+  }
   int changed = 0;
   for (int k = 0; k < kDofCount; ++k) {
     if (off[k] == 0.0 || !at_rest(authored.dofs[k])) continue;
@@ -140,8 +239,8 @@ void apply_posture(ActionDesc& d, const Action& authored, double scale, Pcg32& r
     d.pose[k] = std::clamp(d.pose[k] + scale * off[k], info.min_deg, info.max_deg);
     ++changed;
   }
-  records.push_back(
-      {fmt::format("posture: {} resting DOFs offset (knees {:.1f} deg)", changed, scale * knee)});
+  records.push_back({fmt::format("posture: {} resting DOFs offset (knees {:.1f} deg{})", changed,
+                                 scale * knee, held > 0 ? ", a hand held at the belly" : "")});
 }
 
 }  // namespace
@@ -171,7 +270,9 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
   std::vector<MutationRecord> style_records;
   {
     Pcg32 rng(hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kStyleStream}));
-    const bool mirrored = rng.uniform() < opt.strength * opt.mirror_probability;
+    const double p =
+        desc.mirror_probability >= 0 ? desc.mirror_probability : opt.mirror_probability;
+    const bool mirrored = rng.uniform() < opt.strength * p;
     if (mirrored && mirror_desc(styled)) style_records.push_back({"mirrored (other side leads)"});
     if (opt.strength * opt.posture_scale > 0) {
       Result<Action> base = build_action(db, styled);
@@ -217,7 +318,8 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
     for (int c = 0; c < kChannelCount; ++c) scale[c] = scale[scale_channel(c)];
 
     for (const std::string& name : used) {
-      UnitDesc u = *db.find_unit(name);
+      const UnitDesc& authored_unit = *db.find_unit(name);
+      UnitDesc u = authored_unit;
       for (ChannelDesc& ch : u.channels) {
         double k = scale[ch.channel];
         ch.start *= k;
@@ -244,9 +346,10 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
           seg.T = T;
         }
       }
-      couple_leg_chains(u);
+      couple_leg_chains(u, authored_unit);
       m.units.units.push_back(std::move(u));
     }
+    couple_pelvis_tilt(m.units, db, desc);
     for (int d = 0; d < kDofCount; ++d) m.desc.pose[d] *= scale[d];
     m.desc.duration_s *= tempo;
     for (UnitUse& u : m.desc.uses) u.at_s *= tempo;

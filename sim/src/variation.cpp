@@ -27,7 +27,7 @@ constexpr std::array<double, kDofCount> kIdleDeg{
     3.0, 2.0, 3.0, 4.0,        // r_shoulder ×3, r_elbow
     1.5, 1.2, 1.5, 4.0, 1.5,   // l_hip flexion, abduction, rotation, l_knee, l_ankle
     1.5, 1.2, 1.5, 4.0, 1.5};  // right leg
-constexpr std::array<double, 3> kIdlePelvisDeg{1.0, 1.5, 2.0};  // tilt, obliquity, rotation
+constexpr std::array<double, 3> kIdlePelvisDeg{3.0, 2.5, 4.0};  // tilt, obliquity, rotation
 
 void limits_of(int c, double& lo, double& hi) {
   if (c < kDofCount) {
@@ -263,6 +263,38 @@ int add_weight_shifts(Action& out, double amplitude_deg, Pcg32& rng) {
   return count;
 }
 
+// True when leg DOF `dof` moves in step with its mirror: the same silences and actionlets at the
+// same times (a squat, a jump's dip and take-off: both feet planted). Such legs draw their idle
+// motion and jitter from the left side's streams, so that they keep moving together. Drawn
+// apart, one knee bends before the other, the root solve keeps the lower foot planted, the other
+// lifts and the pelvis sways sideways (real squats sway 0.002–0.015 m).
+bool in_step(const Action& a, int dof) {
+  const int other = mirror_dof(dof);
+  if (other == dof || dofs()[dof].name.find("_hip.") == std::string_view::npos) return false;
+  const std::vector<Segment>& p = a.channel(dof).segments;
+  const std::vector<Segment>& q = a.channel(other).segments;
+  if (p.size() != q.size()) return false;
+  bool moves = false;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (p[i].kind != q[i].kind || std::abs(p[i].begin_s - q[i].begin_s) > 1e-6 ||
+        std::abs(p[i].end_s - q[i].end_s) > 1e-6)
+      return false;
+    moves = moves || p[i].kind == SegmentKind::kActionlet;
+  }
+  return moves;
+}
+
+// The channels whose streams draw channel c's idle motion (pass 0) and turning-point jitter
+// (pass 1): its own, except that a leg's knee and ankle jitter from their hip flexion's, and a
+// leg whose hip flexion moves in step with the other leg's (in_step) takes the left leg's.
+std::array<int, 2> stream_channels(const Action& a, int c) {
+  if (c >= kDofCount) return {c, c};
+  const int hip = leg_chain_hip(c);
+  const int key = hip >= 0 ? hip : c;
+  if (!in_step(a, hip >= 0 ? hip : c)) return {c, key};
+  return {std::min(c, mirror_dof(c)), std::min(key, mirror_dof(key))};
+}
+
 }  // namespace
 
 double idle_amplitude_deg(int channel) {
@@ -305,11 +337,12 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
     const bool jitter = c < kDofCount || c >= kTilt;
     if (sigma == 0.0 && !jitter) continue;
     Channel& ch = out.channel(c);
+    const std::array<int, 2> streams = stream_channels(action, c);
     double lo = 0, hi = 0;
     limits_of(c, lo, hi);
     if (sigma > 0.0) {
       Pcg32 rng(hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kVariationStream, 0,
-                          static_cast<std::uint64_t>(c)}));
+                          static_cast<std::uint64_t>(streams[0])}));
       std::vector<Segment> segs;
       for (std::size_t i = 0; i < ch.segments.size(); ++i) {
         const Segment& g = ch.segments[i];
@@ -329,10 +362,10 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
     }
     if (jitter) {
       // A leg's knee and ankle draw from their hip flexion's stream: where the three turn
-      // together (a squat, a jump's dip) they move together and the planted foot stays flat.
-      const int hip = leg_chain_hip(c);
+      // together (a squat, a jump's dip) they move together and the planted foot stays flat;
+      // legs that move in step draw one stream (stream_channels).
       Pcg32 rng(hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kVariationStream, 1,
-                          static_cast<std::uint64_t>(hip >= 0 ? hip : c)}));
+                          static_cast<std::uint64_t>(streams[1])}));
       jitter_points(ch.segments, out.duration_s, s * o.extreme_jitter, s * o.extreme_jitter_deg,
                     s * o.timing_jitter, lo, hi, rng, rep.moved_points);
     }

@@ -96,6 +96,12 @@ TEST(Database, RejectsMalformedInput) {
       R"({"format": "actionfarm.actions", "version": 1, "actions": [{"name": "a", "duration_s": 0}]})",
       {"actions[0].duration_s", "0"});
   expect_error(
+      R"({"format": "actionfarm.actions", "version": 1, "actions": [{"name": "a", "duration_s": 1, "mirror_probability": 1.5}]})",
+      {"actions[0].mirror_probability", "1.5", "[0, 1]"});
+  expect_error(
+      R"({"format": "actionfarm.actions", "version": 1, "actions": [{"name": "a", "duration_s": 1, "mirror_probability": "often"}]})",
+      {"actions[0].mirror_probability", "\"often\""});
+  expect_error(
       R"({"format": "actionfarm.actions", "version": 1, "actions": [{"name": "a", "duration_s": 1, "pose": {"l_elbow.flexion": -20}}]})",
       {"pose.l_elbow.flexion", "-20"});
   expect_error(

@@ -123,18 +123,25 @@ TEST(Mutation, SwapsVelocityFunctionsAndPerturbsParameters) {
 }
 
 // A leg's hip flexion, knee and ankle scale, swap and jitter together, so a foot the authored
-// action keeps flat (ankle = knee − hip flexion, as the squat does from start to bottom) stays
-// flat after mutation: scaled apart by the ±20% amplitude jitter the three would tilt the planted
-// foot by up to ~15° at the bottom of the squat and the body would slide with it.
+// action keeps flat (ankle = knee − hip flexion + pelvis tilt, as the squat does from start to
+// bottom) stays flat after mutation: scaled apart by the ±20% amplitude jitter the three would
+// tilt the planted foot by up to ~15° at the bottom of the squat and the body would slide with it.
 TEST(Mutation, ALegsHipKneeAndAnkleMoveTogether) {
   const Database& db = builtin_database();
   const int hip = find_dof("l_hip.flexion"), knee = find_dof("l_knee.flexion"),
             ankle = find_dof("l_ankle.flexion");
+  const int tilt = kDofCount + static_cast<int>(RootChannel::kTilt);
+  // The planted foot's pitch against the ground (0: flat; the thigh's pitch in space is the hip
+  // flexion less the pelvis's anterior tilt).
+  auto foot_pitch = [&](const Action& x, double t) {
+    return x.channel(ankle).eval(t).value -
+           (x.channel(knee).eval(t).value -
+            (x.channel(hip).eval(t).value - x.channel(tilt).eval(t).value));
+  };
   Action authored = built("squat");
   const double bottom = 1.0;  // s: the held bottom of the squat
-  const double a = authored.dofs[ankle].eval(bottom).value;
-  ASSERT_NEAR(a, authored.dofs[knee].eval(bottom).value - authored.dofs[hip].eval(bottom).value,
-              1.0);
+  ASSERT_LT(authored.channel(tilt).eval(bottom).value, -5.0) << "the pelvis tucks under";
+  ASSERT_NEAR(foot_pitch(authored, bottom), 0.0, 1.0);
   MutationOptions o;
   o.variation.strength = 0;  // the mutation's own draws only
   o.posture_scale = 0;
@@ -143,11 +150,8 @@ TEST(Mutation, ALegsHipKneeAndAnkleMoveTogether) {
     Result<Mutated> m = mutate(db, *db.find_action("squat"), seed, o);
     ASSERT_TRUE(m.ok());
     const Action& x = m->action;
-    for (double t = 0; t < 0.55 * x.duration_s; t += 0.01) {
-      const double tilt =
-          x.dofs[ankle].eval(t).value - (x.dofs[knee].eval(t).value - x.dofs[hip].eval(t).value);
-      worst = std::max(worst, std::abs(tilt));
-    }
+    for (double t = 0; t < 0.55 * x.duration_s; t += 0.01)
+      worst = std::max(worst, std::abs(foot_pitch(x, t)));
     const double k = x.dofs[knee].eval(0.5 * x.duration_s).value;
     knee_min = std::min(knee_min, k);
     knee_max = std::max(knee_max, k);

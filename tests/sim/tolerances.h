@@ -9,9 +9,13 @@ inline constexpr double kAngleDeg = 1e-9;         ///< C0 at junctions, deg
 inline constexpr double kRateDegS = 1e-6;         ///< C1 at junctions (analytic rates), deg/s
 inline constexpr double kFiniteDiffFps = 3000.0;  ///< the paper's sampling rate for FD checks
 /// Largest jump allowed between successive 3000 fps samples of a C0 curve (deg) and of its
-/// velocity (deg/s): joint speeds here stay below ~1000 deg/s and accelerations below ~2e4 deg/s².
+/// velocity (deg/s): joint speeds stay below 1500 deg/s and accelerations below 7.5e4 deg/s². The
+/// fastest motion is a kick's snap, mutated faster and larger: the knee extends by ~115° in
+/// ~0.15 s, peaking at ~1200 deg/s and ~5.5e4 deg/s² (martial-arts front kicks extend the knee at
+/// well over 1000 deg/s: Sørensen et al., J. Sports Sci. 1996). A velocity jump (a C1 break) of
+/// a real junction shows as one step far above these.
 inline constexpr double kFdAngleStepDeg = 0.5;
-inline constexpr double kFdRateStepDegS = 15.0;
+inline constexpr double kFdRateStepDegS = 25.0;
 
 // Motion capture (mocap_test.cpp).
 /// Our BVH export read back by the general reader and retargeted: angles (deg) and root (m). The

@@ -42,7 +42,11 @@ const Database& resting_db() {
           {"amplitude": -40, "duration_s": 0.25}, {"amplitude": 40, "duration_s": 0.25},
           {"amplitude": -40, "duration_s": 0.25}, {"amplitude": 40, "duration_s": 0.25},
           {"silence_s": 1.0}, {"amplitude": -90, "duration_s": 0.6}]}}}],
-      "actions": [{"name": "gesture", "duration_s": 4.0, "units": [{"unit": "arm"}]}]})",
+      "actions": [{"name": "gesture", "duration_s": 4.0, "units": [{"unit": "arm"}]},
+                  {"name": "gesture_either", "duration_s": 4.0, "mirror_probability": 0.5,
+                   "units": [{"unit": "arm"}]},
+                  {"name": "gesture_right", "duration_s": 4.0, "mirror_probability": 0,
+                   "units": [{"unit": "arm"}]}]})",
                                         "resting.json");
     EXPECT_TRUE(r.ok()) << (r.ok() ? "" : r.error().what());
     return r.ok() ? std::move(r).value() : Database{};
@@ -57,7 +61,7 @@ Action resting_action() {
 }
 
 Mutated mutated(const std::string& name, std::uint64_t seed, const MutationOptions& o = {}) {
-  const Database& db = name == "gesture" ? resting_db() : builtin_database();
+  const Database& db = name.rfind("gesture", 0) == 0 ? resting_db() : builtin_database();
   Result<Mutated> m = mutate(db, *db.find_action(name), seed, o);
   EXPECT_TRUE(m.ok()) << (m.ok() ? "" : m.error().what());
   return m.ok() ? std::move(m).value() : Mutated{};
@@ -188,6 +192,31 @@ TEST(Variation, WeightShiftsSwayThePelvisOverPlantedFeet) {
   EXPECT_EQ(rep.weight_shifts, 0);
 }
 
+// Legs that move in step (a squat: both feet planted) draw the same idle motion and jitter, so
+// they stay in step after variation; drawn apart one knee bent before the other, a foot lifted
+// and the pelvis swayed sideways.
+TEST(Variation, LegsThatMoveInStepStayInStep) {
+  const Action squat = built("squat");
+  for (std::uint64_t seed = 0; seed < 6; ++seed) {
+    Result<Action> v = vary(squat, seed, VariationOptions{});
+    ASSERT_TRUE(v.ok()) << v.error().what();
+    for (const char* joint : {"hip.flexion", "hip.abduction", "knee.flexion", "ankle.flexion"}) {
+      const Channel& l = v->dofs[find_dof(std::string("l_") + joint)];
+      const Channel& r = v->dofs[find_dof(std::string("r_") + joint)];
+      double moved = 0;
+      for (double t = 0; t <= squat.duration_s; t += 0.01) {
+        ASSERT_NEAR(l.eval(t).value, r.eval(t).value, 1e-9) << joint << " seed " << seed;
+        moved = std::max(moved,
+                         std::abs(l.eval(t).value -
+                                  squat.dofs[find_dof(std::string("l_") + joint)].eval(t).value));
+      }
+      if (std::string(joint) == "knee.flexion") {
+        EXPECT_GT(moved, 1.0) << "the jitter is there";
+      }
+    }
+  }
+}
+
 TEST(Variation, SameSeedSameMotionOtherSeedOtherMotion) {
   Action a = built("squat");
   Result<Action> x = vary(a, 11, {}), y = vary(a, 11, {}), z = vary(a, 12, {});
@@ -263,6 +292,45 @@ TEST(Style, MirroredPerformerUsesTheOtherSide) {
   }
   EXPECT_GT(left, 8);
   EXPECT_LT(left, 50);
+}
+
+// An action can say how often its performers use the other side (kicks are drilled with either
+// leg): its own mirror_probability replaces the mutation's default (0.12).
+TEST(Style, AnActionSaysHowOftenTheOtherSideLeads) {
+  const int l = find_dof("l_shoulder.abduction");
+  auto left_handed = [&](const std::string& action) {
+    int n = 0;
+    for (std::uint64_t s = 0; s < 100; ++s) {
+      Mutated w = mutated(action, s);
+      n += range_of(w.action.dofs[l], 0, w.action.duration_s) > 60.0;
+    }
+    return n;
+  };
+  const int either = left_handed("gesture_either");
+  EXPECT_GT(either, 35);
+  EXPECT_LT(either, 65);
+  EXPECT_EQ(left_handed("gesture_right"), 0);
+  EXPECT_LT(left_handed("gesture"), 25);
+  EXPECT_EQ(builtin_database().find_action("kick")->mirror_probability, 0.5);
+}
+
+// An arm the action leaves at rest sometimes holds its hand in front of the belly instead of
+// hanging: the elbow bends 75–100° and the forearm turns in across the body.
+TEST(Style, AnUnusedArmIsSometimesHeldAtTheBelly) {
+  const int elbow = find_dof("l_elbow.flexion"), rotation = find_dof("l_shoulder.rotation");
+  int held = 0;
+  for (std::uint64_t s = 0; s < 100; ++s) {
+    Mutated m = mutated("gesture_right", s);
+    const double e = m.action.dofs[elbow].eval(1.0).value;
+    if (e > 60.0) {
+      ++held;
+      EXPECT_GT(m.action.dofs[rotation].eval(1.0).value, 40.0) << "seed " << s;
+    } else {
+      EXPECT_LT(e, 30.0) << "seed " << s << ": a hanging arm's elbow is only softly bent";
+    }
+  }
+  EXPECT_GT(held, 20);
+  EXPECT_LT(held, 50);
 }
 
 // The performer's posture: resting DOFs take a persistent offset (soft knees with the hips and

@@ -78,6 +78,9 @@ struct ActionDesc {
   double duration_s = 0.0;
   bool locomotion =
       false;  ///< the action travels through space (informational, listed by `actions`)
+  /// Chance that a mutated performer does the action with the other side of the body, [0, 1];
+  /// < 0 (absent from the file): MutationOptions::mirror_probability.
+  double mirror_probability = -1.0;
   std::array<double, kDofCount> pose{};  ///< rest angle of every DOF not driven by a unit
   std::vector<UnitUse> uses;
   std::vector<SyncDesc> sync;

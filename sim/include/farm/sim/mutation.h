@@ -28,7 +28,8 @@ struct MutationOptions {
   /// lean, head, arm carry), drawn once per clip; scaled by strength. 0 disables.
   double posture_scale = 1.0;  ///< [0, 2]
   /// Chance that the performer does the action with the other hand / leg (the whole action is
-  /// mirrored: left-handed waves, kicks, punches; turns to the other side), [0, 1].
+  /// mirrored: left-handed waves, kicks, punches; turns to the other side), [0, 1]. An action's
+  /// own `mirror_probability` (ActionDesc) replaces it for that action.
   double mirror_probability = 0.12;
   /// Idle motion, heading drift and per-actionlet jitter (variation.h); its strength is
   /// multiplied by `strength`.

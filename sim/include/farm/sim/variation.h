@@ -54,8 +54,11 @@ double idle_amplitude_deg(int channel);
 /// Adds the variation to `action`. Every draw comes from
 /// Pcg32(hash_mix(seed, Stream::kMotion, kVariationStream, pass, channel)) (the weight shifts,
 /// which move several channels together, from pass 2 and channel 0; a leg's knee and ankle
-/// jitter from its hip flexion's channel, so the three turn together), so a channel's idle motion
-/// and jitter do not depend on any other channel's and the same seed gives bit-identical output.
+/// jitter from its hip flexion's channel, so the three turn together; a leg that moves in step
+/// with the other — the same silences and actionlets at the same times, as in a squat or a
+/// jump — draws from the left leg's channels, so both legs keep moving together), so a channel's
+/// idle motion and jitter do not depend on any other channel's draws and the same seed gives
+/// bit-identical output.
 /// Fails on options out of range; never returns an action outside the joint limits (checked).
 Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOptions& options,
                     VariationReport* report = nullptr);

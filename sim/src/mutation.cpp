@@ -369,8 +369,9 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
     Result<Action> varied =
         vary(*built, hash_mix({seed, static_cast<std::uint64_t>(attempt)}), vo, &vr);
     if (!varied.ok() || skate(*varied) > skate_limit) continue;
-    m.records.push_back({fmt::format("variation: {} idle actionlets, {} turning points moved",
-                                     vr.idle_actionlets, vr.moved_points)});
+    m.records.push_back({fmt::format(
+        "variation: {} idle actionlets, {} weight shifts, {} steps, {} turning points moved",
+        vr.idle_actionlets, vr.weight_shifts, vr.steps, vr.moved_points)});
     m.action = std::move(varied).value();
     return m;
   }

@@ -69,7 +69,11 @@ Segment actionlet(double b, double e, double from, double to, double T, const Se
   return piece_segment(b, e, from, to, T, like);
 }
 
+// A step's pieces keep their values and times: each landing has both feet flat only as drawn.
+constexpr std::string_view kStepUnit = "step";
+
 bool editable(const Segment& s) {
+  if (s.unit == kStepUnit) return false;
   if (s.kind == SegmentKind::kSilence) return s.piece.kind == PieceKind::kHold;
   return s.is_whole_actionlet() && s.piece.kind == PieceKind::kProfile;
 }
@@ -190,20 +194,45 @@ bool resting(const Channel& ch) {
          ch.segments[0].piece.kind == PieceKind::kHold;
 }
 
-// Weight shifts over [0, duration] on channels that all rest: the pelvis drops on the unloaded
-// side by 0.6·a, the hips ab/adduct together by 1.6·a (the list and a sideways lean of a; the
-// feet stay planted, so the root solve moves the pelvis over the loaded foot) and the unloaded
-// knee bends by 3–12°.
-int add_weight_shifts(Action& out, double amplitude_deg, Pcg32& rng) {
+// Weight shifts and repositioning steps over [0, duration] on legs that rest. A weight shift: the
+// pelvis drops on the unloaded side by 0.6·a, the hips ab/adduct together by 1.6·a (the list and
+// a sideways lean of a; the feet stay planted, so the root solve moves the pelvis over the
+// loaded foot) and the unloaded knee bends by 3–12° (where both hips' ab/adduction, both knees
+// and the pelvis's obliquity rest). A step (where both hips' flexion, both knees and both ankles
+// rest; each event with probability step_probability): one foot lifts flat (hip and knee flex by
+// 14–20° and twice that, the ankle keeping the sole level) and swings to land ±a of hip flexion
+// ahead or behind while the stance hip extends by a, so the pelvis travels over the stance foot;
+// then the other foot swings up beside it while the first hip returns, carrying the pelvis over.
+// The body ends standing ~2·leg·sin a (0.1–0.25 m) from where it began; every knee/hip/ankle
+// pair keeps ankle = knee − hip flexion at each landing, so both feet are flat on the ground.
+int add_weight_shifts(Action& out, double amplitude_deg, double step_probability, double step_deg,
+                      Pcg32& rng, int& steps) {
   const int lhip = find_dof("l_hip.abduction"), rhip = find_dof("r_hip.abduction");
   const int lknee = find_dof("l_knee.flexion"), rknee = find_dof("r_knee.flexion");
   const int obl = kDofCount + static_cast<int>(RootChannel::kObliquity);
-  const std::array<int, 5> chans{lhip, rhip, lknee, rknee, obl};
-  for (int c : chans)
-    if (!resting(out.channel(c))) return 0;
-  std::array<double, 5> rest{}, lo{}, hi{};
-  std::array<std::vector<Segment>, 5> segs;
-  for (std::size_t i = 0; i < chans.size(); ++i) {
+  const int lflex = find_dof("l_hip.flexion"), rflex = find_dof("r_hip.flexion");
+  const int lankle = find_dof("l_ankle.flexion"), rankle = find_dof("r_ankle.flexion");
+  constexpr std::size_t kAll = 9;
+  const std::array<int, kAll> chans{lhip, rhip, lknee, rknee, obl, lflex, rflex, lankle, rankle};
+  // A shift needs both hips' ab/adduction, both knees and the obliquity at rest; a step both
+  // hips' flexion, both knees and both ankles.
+  constexpr std::array<bool, kAll> in_shift{true,  true,  true,  true, true,
+                                            false, false, false, false};
+  constexpr std::array<bool, kAll> in_step{false, false, true, true, false, true, true, true, true};
+  bool can_shift = true, can_step = step_probability > 0 && step_deg > 0;
+  for (std::size_t i = 0; i < kAll; ++i) {
+    const bool r = resting(out.channel(chans[i]));
+    if (in_shift[i]) can_shift = can_shift && r;
+    if (in_step[i]) can_step = can_step && r;
+  }
+  if (!can_shift && !can_step) return 0;
+  std::array<bool, kAll> active{};
+  for (std::size_t i = 0; i < kAll; ++i)
+    active[i] = (can_shift && in_shift[i]) || (can_step && in_step[i]);
+  std::array<double, kAll> rest{}, lo{}, hi{};
+  std::array<std::vector<Segment>, kAll> segs;
+  for (std::size_t i = 0; i < kAll; ++i) {
+    if (!active[i]) continue;
     rest[i] = out.channel(chans[i]).segments[0].piece.start;
     limits_of(chans[i], lo[i], hi[i]);
   }
@@ -212,18 +241,21 @@ int add_weight_shifts(Action& out, double amplitude_deg, Pcg32& rng) {
     s.unit = "weight_shift";
     return s;
   }();
+  Segment step_like = like;
+  step_like.unit = std::string(kStepUnit);
   const double end = out.duration_s;
   double t = rng.uniform(0.1, 0.8);
   int count = 0;
-  std::array<double, 5> cur = rest;
+  std::array<double, kAll> cur = rest;
   auto hold_to = [&](double t1) {
-    for (std::size_t i = 0; i < chans.size(); ++i)
-      if (t1 > t) segs[i].push_back(silence(t, t1, cur[i], like));
+    for (std::size_t i = 0; i < kAll; ++i)
+      if (active[i] && t1 > t) segs[i].push_back(silence(t, t1, cur[i], like));
     t = std::max(t, t1);
   };
-  auto move_to = [&](double t1, const std::array<double, 5>& target) {
+  auto move_to = [&](double t1, const std::array<double, kAll>& target) {
     const double T = rng.uniform(0.4, 0.6);
-    for (std::size_t i = 0; i < chans.size(); ++i) {
+    for (std::size_t i = 0; i < kAll; ++i) {
+      if (!active[i]) continue;
       const double v = std::clamp(target[i], lo[i], hi[i]);
       if (std::abs(v - cur[i]) < 1e-9)
         segs[i].push_back(silence(t, t1, cur[i], like));
@@ -233,13 +265,78 @@ int add_weight_shifts(Action& out, double amplitude_deg, Pcg32& rng) {
     }
     t = t1;
   };
+  // Channel i from its current value to v over [t0, t1] (a step's channels keep their own times).
+  auto piece = [&](std::size_t i, double t0, double t1, double v, double T) {
+    v = std::clamp(v, lo[i], hi[i]);
+    if (std::abs(v - cur[i]) < 1e-9)
+      segs[i].push_back(silence(t0, t1, cur[i], step_like));
+    else
+      segs[i].push_back(actionlet(t0, t1, cur[i], v, T, step_like));
+    cur[i] = v;
+  };
+  // One half of a step over d seconds: leg `sw` (0 left, 1 right) lifts its foot (a quarter of
+  // d: hip and knee flex as 1 : 2, so the foot rises 2–6 cm straight up), swings it to hip offset
+  // `swing_to` from its rest while the other leg's hip goes to offset `stance_to` (half of d),
+  // and sets it down straight (the last quarter). Every ankle keeps its foot level throughout
+  // (ankle = knee − hip flexion, offsets from the rest pose), so the swing foot never brushes the
+  // floor while it moves — the root solve's soft contact would drag the body after it — and both
+  // feet land flat.
+  auto step_half = [&](double d, std::size_t sw, double swing_to, double stance_to, double lift) {
+    const std::size_t st = 1 - sw;
+    const std::size_t hip_sw = 5 + sw, hip_st = 5 + st, knee_sw = 2 + sw, ankle_sw = 7 + sw,
+                      ankle_st = 7 + st;
+    const double t0 = t, ta = t + 0.25 * d, tb = t + 0.75 * d, t1 = t + d;
+    const double from = cur[hip_sw] - rest[hip_sw];
+    lift = std::min(lift, hi[ankle_sw] - rest[ankle_sw] + std::min(from, swing_to));
+    const double T = rng.uniform(0.4, 0.6);
+    // Lift.
+    piece(hip_sw, t0, ta, rest[hip_sw] + from + lift, 0.5);
+    piece(knee_sw, t0, ta, rest[knee_sw] + 2.0 * lift, 0.5);
+    piece(ankle_sw, t0, ta, rest[ankle_sw] + lift - from, 0.5);
+    piece(hip_st, t0, ta, cur[hip_st], 0.5);
+    piece(ankle_st, t0, ta, cur[ankle_st], 0.5);
+    // Swing, the body carried over the stance foot.
+    piece(hip_sw, ta, tb, rest[hip_sw] + swing_to + lift, T);
+    piece(knee_sw, ta, tb, cur[knee_sw], T);
+    piece(ankle_sw, ta, tb, rest[ankle_sw] + lift - swing_to, T);
+    piece(hip_st, ta, tb, rest[hip_st] + stance_to, T);
+    piece(ankle_st, ta, tb, rest[ankle_st] - stance_to, T);
+    // Set down.
+    piece(hip_sw, tb, t1, rest[hip_sw] + swing_to, 0.5);
+    piece(knee_sw, tb, t1, rest[knee_sw], 0.5);
+    piece(ankle_sw, tb, t1, rest[ankle_sw] - swing_to, 0.5);
+    piece(hip_st, tb, t1, cur[hip_st], 0.5);
+    piece(ankle_st, tb, t1, cur[ankle_st], 0.5);
+    for (std::size_t i = 0; i < kAll; ++i)
+      if (active[i] && i != hip_sw && i != hip_st && i != ankle_st && i != knee_sw && i != ankle_sw)
+        segs[i].push_back(silence(t0, t1, cur[i], step_like));
+    t = t1;
+  };
   for (;;) {
+    if (can_step && rng.uniform() < step_probability) {
+      const std::size_t lead = rng.uniform() < 0.5 ? 0 : 1;
+      const double a = step_deg * rng.uniform(0.5, 1.0) * (rng.uniform() < 0.7 ? 1.0 : -1.0);
+      const double first = rng.uniform(0.45, 0.65), pause = rng.uniform(0.0, 0.15),
+                   second = rng.uniform(0.45, 0.65), lift_a = rng.uniform(14.0, 20.0),
+                   lift_b = rng.uniform(14.0, 20.0);
+      if (t + first + pause + second > end) break;
+      step_half(first, lead, a, -a, lift_a);
+      hold_to(t + pause);
+      step_half(second, 1 - lead, 0.0, 0.0, lift_b);
+      ++steps;
+      hold_to(t + rng.uniform(0.3, 1.5));
+      continue;
+    }
     const double out_s = rng.uniform(0.5, 0.9), stay_s = rng.uniform(0.3, 1.2),
                  back_s = rng.uniform(0.5, 0.9);
     if (t + out_s + stay_s + back_s > end) break;
+    if (!can_shift) {  // the pelvis's list is the action's: stand still as long instead
+      hold_to(t + out_s + stay_s + back_s);
+      continue;
+    }
     const double side = rng.uniform() < 0.5 ? 1.0 : -1.0;  // +1: the weight goes to the right
     const double a = amplitude_deg * rng.uniform(0.5, 1.0);
-    std::array<double, 5> shifted = rest;
+    std::array<double, kAll> shifted = rest;
     // The hips also take up the pelvis's list, so that the feet stay where they are and the
     // pelvis moves sideways by about leg length × sin(a).
     shifted[0] += side * 1.6 * a;                         // l_hip.abduction
@@ -253,8 +350,9 @@ int add_weight_shifts(Action& out, double amplitude_deg, Pcg32& rng) {
     hold_to(t + rng.uniform(0.3, 1.5));
   }
   hold_to(end);
-  if (count == 0) return 0;
-  for (std::size_t i = 0; i < chans.size(); ++i) {
+  if (count == 0 && steps == 0) return 0;
+  for (std::size_t i = 0; i < kAll; ++i) {
+    if (!active[i]) continue;
     // The last hold may have been cut at the end of the action.
     segs[i].back().end_s = end;
     segs[i].back().piece.t1 = end;
@@ -316,7 +414,8 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
                 fmt::format("{} s is outside [0.3, 60] s", o.idle_min_hold_s));
   if (!in(o.extreme_jitter, 0, 0.3) || !in(o.extreme_jitter_deg, 0, 5) ||
       !in(o.timing_jitter, 0, 0.3) || !in(o.heading_drift_deg, 0, 30) ||
-      !in(o.standing_turn_deg, 0, 30) || !in(o.weight_shift_deg, 0, 10))
+      !in(o.standing_turn_deg, 0, 30) || !in(o.weight_shift_deg, 0, 10) ||
+      !in(o.step_probability, 0, 1) || !in(o.step_deg, 0, 15))
     return fail("variation", "jitters outside their ranges (sim/README.md, \"Variation\")");
   VariationReport local;
   VariationReport& rep = report ? *report : local;
@@ -328,7 +427,8 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
   if (o.weight_shift_deg > 0) {
     Pcg32 rng(
         hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kVariationStream, 2, 0}));
-    rep.weight_shifts = add_weight_shifts(out, s * o.weight_shift_deg, rng);
+    rep.weight_shifts = add_weight_shifts(out, s * o.weight_shift_deg, o.step_probability,
+                                          s * o.step_deg, rng, rep.steps);
   }
   for (int c = 0; c < kChannelCount; ++c) {
     const bool yaw = c == kYaw;

@@ -11,6 +11,7 @@
 
 #include <unistd.h>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <farm/base/rng.h>
@@ -106,7 +107,8 @@ TEST(Variation, BadOptionsAreErrors) {
 TEST(Variation, IdlePartsOfTheBodyMove) {
   Action a = resting_action();
   VariationReport rep;
-  Result<Action> v = vary(a, 42, VariationOptions{}, &rep);
+  // Idle motion and weight shifts only (a step swings a knee through 40–55°).
+  Result<Action> v = vary(a, 42, VariationOptions{.step_probability = 0}, &rep);
   ASSERT_TRUE(v.ok()) << v.error().what();
   EXPECT_GT(rep.idle_actionlets, 20);
   for (const char* dof : {"l_knee.flexion", "l_hip.abduction", "vl5.flexion", "skullbase.flexion",
@@ -173,7 +175,7 @@ TEST(Variation, HeadingDriftsWalkingAndTurnsALittleStanding) {
 TEST(Variation, WeightShiftsSwayThePelvisOverPlantedFeet) {
   Action a = resting_action();
   VariationReport rep;
-  Result<Action> v = vary(a, 21, VariationOptions{}, &rep);
+  Result<Action> v = vary(a, 21, VariationOptions{.step_probability = 0}, &rep);
   ASSERT_TRUE(v.ok());
   EXPECT_GT(rep.weight_shifts, 0);
   Result<Clip> c = compile(*v, CompileOptions{.fps = 60});
@@ -190,6 +192,58 @@ TEST(Variation, WeightShiftsSwayThePelvisOverPlantedFeet) {
   Result<Action> w = vary(built("walk"), 21, VariationOptions{.locomotion = true}, &rep);
   ASSERT_TRUE(w.ok());
   EXPECT_EQ(rep.weight_shifts, 0);
+}
+
+// Standing still, people also step: a foot swings off the ground (the knee bends, the foot clears
+// the floor) and lands a step ahead or behind, the other follows beside it, and the body stands
+// 0.1–0.25 m from where it began — both feet flat and planted whenever they carry the body.
+TEST(Variation, StandingPerformersStep) {
+  Action a = resting_action();
+  VariationOptions o;
+  o.step_probability = 1.0;
+  int stepped = 0;
+  for (std::uint64_t seed = 0; seed < 8; ++seed) {
+    VariationReport rep;
+    Result<Action> v = vary(a, seed, o, &rep);
+    ASSERT_TRUE(v.ok()) << v.error().what();
+    test::expect_smooth(*v, "stepping seed " + std::to_string(seed));
+    if (rep.steps == 0) continue;
+    ++stepped;
+    Result<Clip> c = compile(*v, CompileOptions{.fps = 60});
+    ASSERT_TRUE(c.ok());
+    EXPECT_LT(contact_speed_p90(*c), kMaxContactSpeedMS) << "seed " << seed;
+    double z_lo = 1e9, z_hi = -1e9, lift = 0;
+    for (int f = 0; f < c->frames; ++f) {
+      z_lo = std::min(z_lo, c->root[f].position_m.z);
+      z_hi = std::max(z_hi, c->root[f].position_m.z);
+      std::array<Vec3, kJointCount> p;
+      std::array<Mat3, kJointCount> r;
+      std::array<Vec3, 4> feet;
+      FkJob job{c->angles(f), c->root[f], c->height_m, p, r};
+      job.run();
+      job.foot_positions(feet);
+      const double l = std::min(feet[0].y, feet[1].y), rr = std::min(feet[2].y, feet[3].y);
+      lift = std::max(lift, std::max(l, rr));
+    }
+    EXPECT_GT(z_hi - z_lo, 0.05 * rep.steps) << "seed " << seed << ": the body moves";
+    EXPECT_LT(z_hi - z_lo, 0.3 * rep.steps) << "seed " << seed;
+    EXPECT_GT(lift, 0.03) << "seed " << seed << ": the swing foot clears the floor";
+    // At the end both feet are flat: ankle = knee − hip flexion (as the rest pose had it).
+    const double end = v->duration_s;
+    for (const char* side : {"l", "r"}) {
+      const auto at = [&](const char* j) {
+        return v->dofs[find_dof(fmt::format("{}_{}", side, j))].eval(end).value -
+               a.dofs[find_dof(fmt::format("{}_{}", side, j))].eval(end).value;
+      };
+      EXPECT_NEAR(at("ankle.flexion"), at("knee.flexion") - at("hip.flexion"), 3.0)
+          << side << " seed " << seed;
+    }
+  }
+  EXPECT_GE(stepped, 6);
+  // Legs that an action moves do not step.
+  VariationReport rep;
+  ASSERT_TRUE(vary(built("walk"), 3, o, &rep).ok());
+  EXPECT_EQ(rep.steps, 0);
 }
 
 // Legs that move in step (a squat: both feet planted) draw the same idle motion and jitter, so

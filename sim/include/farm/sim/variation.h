@@ -8,9 +8,11 @@
 ///   use, or a pause) becomes a chain of small actionlets around the held value that returns to
 ///   it where the silence ends (breathing-scale trunk sway, head motion, soft knees, arms that
 ///   hang and drift, weight on one hip then the other);
-/// - weight shifts: where both legs and the pelvis are at rest, the weight moves from one foot to
-///   the other and back (both hips ab/adduct together, the pelvis drops on the unloaded side,
-///   whose knee softens), so the pelvis sways over the feet as a standing person's does;
+/// - weight shifts and steps: where both legs and the pelvis are at rest, the weight moves from
+///   one foot to the other and back (both hips ab/adduct together, the pelvis drops on the
+///   unloaded side, whose knee softens), so the pelvis sways over the feet as a standing person's
+///   does; some of these events are a small repositioning step instead (one foot forward or
+///   back, the other beside it: the body moves 0.1–0.25 m);
 /// - heading drift: the heading wanders instead of staying exactly constant (in locomotion a
 ///   "straight" walk curves; standing, the body turns a little on its feet);
 /// - turning points: the value and the time of every junction between two whole actionlets or
@@ -37,13 +39,16 @@ struct VariationOptions {
   double heading_drift_deg = 8.0;   ///< amplitude of the heading's wander in locomotion, [0, 30]
   double standing_turn_deg = 10.0;  ///< amplitude of the heading's wander otherwise, [0, 30]
   double weight_shift_deg = 4.0;    ///< largest hip ab/adduction of a weight shift, [0, 10]
-  bool locomotion = false;          ///< the action travels (heading_drift_deg applies)
+  double step_probability = 0.35;   ///< share of those events that are a step instead, [0, 1]
+  double step_deg = 7.0;    ///< largest hip flexion of a repositioning step, [0, 15] (~0.2 m)
+  bool locomotion = false;  ///< the action travels (heading_drift_deg applies)
 };
 
 /// Counts of what vary() changed.
 struct VariationReport {
   int idle_actionlets = 0;  ///< actionlets added in place of silences
   int weight_shifts = 0;    ///< weight shifts added
+  int steps = 0;            ///< repositioning steps added
   int moved_points = 0;     ///< turning points whose value or time moved
 };
 

@@ -16,11 +16,11 @@ constexpr int kTilt = kDofCount + static_cast<int>(RootChannel::kTilt);
 constexpr int kYaw = kDofCount + static_cast<int>(RootChannel::kYaw);
 
 // Idle amplitudes (deg) in DOF order y0..y21: the size of the sway a relaxed standing person
-// shows over a few seconds (trunk and pelvis a degree or two, head and hanging arms a few, knees
+// shows over a few seconds (trunk and pelvis a few degrees, head and hanging arms a few, knees
 // that soften and straighten; Winter, "Human balance and posture control during standing and
 // walking", Gait & Posture 1995: quiet-stance sway of a few centimetres at the hip).
 constexpr std::array<double, kDofCount> kIdleDeg{
-    1.5, 1.0, 1.5,             // vl5 flexion, lateral, rotation
+    1.5, 3.0, 3.0,             // vl5 flexion, lateral, rotation
     3.0, 2.0, 3.0,             // l_shoulder flexion, abduction, rotation
     3.0,                       // skullbase flexion
     4.0,                       // l_elbow

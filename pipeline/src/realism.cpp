@@ -1099,6 +1099,37 @@ Result<RealismReport> run_realism(const RealismOptions& o) {
 
   if (Status s = write_file_atomic(stage / "realism.md", md); !s.ok()) return abort_with(s.error());
   files.push_back("realism.md");
+  // windows.csv: one row per window, synthetic then real, the features in realism_feature_names()
+  // order (the classifier's inputs).
+  if (o.features) {
+    auto field = [](const std::string& v) {
+      if (v.find_first_of(",\"\n\r") == std::string::npos) return v;
+      std::string q = "\"";
+      for (char ch : v) q += ch == '"' ? std::string("\"\"") : std::string(1, ch);
+      return q + "\"";
+    };
+    std::string csv = "side,action,source,begin_frame,end_frame";
+    for (const std::string& n : realism_feature_names()) csv += "," + n;
+    csv += "\n";
+    auto rows = [&](const Side& side, const std::vector<std::vector<float>>& feats,
+                    const char* tag) {
+      for (std::size_t w = 0; w < side.windows.size(); ++w) {
+        const Window& win = side.windows[w];
+        const JointTrack& t = side.tracks[static_cast<std::size_t>(win.track)];
+        csv += fmt::format("{},{},{},{},{}", tag, field(t.action), field(t.source), win.begin,
+                           win.end);
+        for (float v : feats[w]) csv += fmt::format(",{:.7g}", v);
+        csv += "\n";
+      }
+    };
+    rows(*ours, ours_feats, "sim");
+    rows(*real, real_feats, "real");
+    if (Status s = write_file_atomic(stage / "windows.csv", csv); !s.ok())
+      return abort_with(s.error());
+    files.push_back("windows.csv");
+  } else {
+    fs::remove(o.out_dir / "windows.csv", ec);  // a previous report's, not this one's
+  }
   if (Status s = write_file_atomic(stage / "realism.json", j.dump(2) + "\n"); !s.ok())
     return abort_with(s.error());
   files.push_back("realism.json");

@@ -865,6 +865,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   realism->add_option("--db", ro_db, "Action database file or directory (default: built in)");
   realism->add_option("--out", ro_out, "Report folder")->capture_default_str();
+  realism->add_flag("--features", ro.features,
+                    "Also write windows.csv: every window's classifier features (synthetic and "
+                    "real), to train or inspect other models on the same windows");
 
   try {
     app.parse(argc, argv);

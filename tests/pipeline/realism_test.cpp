@@ -254,6 +254,65 @@ TEST(RealismRun, TwoRunsGiveIdenticalJson) {
   EXPECT_EQ(*a, *b);
 }
 
+// --features writes every window's features, synthetic and real, in the forest's order; a run
+// without it leaves no stale windows.csv of an earlier report beside the new one.
+TEST(RealismRun, FeaturesFileHoldsEveryWindow) {
+  TempDir tmp;
+  write_sim_captures(tmp.path / "real", {"walk", "squat"});
+  RealismOptions o;
+  o.real_dir = tmp.path / "real";
+  o.clips_per_action = 2;
+  o.plots = false;
+  o.features = true;
+  o.out_dir = tmp.path / "out";
+  Result<RealismReport> r = run_realism(o);
+  ASSERT_TRUE(r.ok()) << r.error().what();
+  Result<std::string> csv = read_file(o.out_dir / "windows.csv");
+  ASSERT_TRUE(csv.ok());
+  std::vector<std::string> lines;
+  for (std::size_t at = 0; at < csv->size();) {
+    const std::size_t nl = csv->find('\n', at);
+    ASSERT_NE(nl, std::string::npos) << "every row ends with a newline";
+    lines.push_back(csv->substr(at, nl - at));
+    at = nl + 1;
+  }
+  int ours = 0, real = 0;
+  for (const auto& [a, n] : r->ours_windows) ours += n;
+  for (const auto& [a, n] : r->real_windows) real += n;
+  ASSERT_EQ(lines.size(), static_cast<std::size_t>(1 + ours + real));
+  const std::vector<std::string> names = realism_feature_names();
+  std::string header = "side,action,source,begin_frame,end_frame";
+  for (const std::string& n : names) header += "," + n;
+  EXPECT_EQ(lines[0], header);
+  int sim_rows = 0, real_rows = 0;
+  for (std::size_t i = 1; i < lines.size(); ++i) {
+    std::vector<std::string> f;
+    std::size_t at = 0;
+    for (;;) {
+      const std::size_t c = lines[i].find(',', at);
+      f.push_back(lines[i].substr(at, c == std::string::npos ? std::string::npos : c - at));
+      if (c == std::string::npos) break;
+      at = c + 1;
+    }
+    ASSERT_EQ(f.size(), 5 + names.size()) << "row " << i;
+    sim_rows += f[0] == "sim";
+    real_rows += f[0] == "real";
+    if (f[0] == "real") {
+      EXPECT_TRUE(f[1] == "walk" || f[1] == "squat") << f[1];
+    } else {
+      EXPECT_NE(sim::builtin_database().find_action(f[1]), nullptr) << f[1];
+    }
+    EXPECT_GT(std::stoi(f[4]), std::stoi(f[3]));
+    for (std::size_t k = 5; k < f.size(); ++k)
+      EXPECT_TRUE(std::isfinite(std::stod(f[k]))) << names[k - 5] << " row " << i;
+  }
+  EXPECT_EQ(sim_rows, ours);
+  EXPECT_EQ(real_rows, real);
+  o.features = false;
+  ASSERT_TRUE(run_realism(o).ok());
+  EXPECT_FALSE(fs::exists(o.out_dir / "windows.csv"));
+}
+
 TEST(RealismRun, DevSetEveryActionWithCaptures) {
   const fs::path dev = FARM_SOURCE_DIR "/../shared/mocap-dev";
   if (!fs::is_directory(dev)) GTEST_SKIP() << "no " << dev << " (the mocap dev set)";

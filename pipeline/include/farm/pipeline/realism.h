@@ -125,6 +125,9 @@ struct RealismOptions {
   double window_s = 1.2;      ///< window length, kRealismMinWindowS..kRealismMaxWindowS
   std::filesystem::path out_dir = "actionfarm-realism";
   bool plots = true;  ///< write the PNGs (tests may skip them)
+  /// Also write windows.csv: every window's classifier features, synthetic and real
+  /// (pipeline/README.md, "realism"), to train or inspect other models on the same windows.
+  bool features = false;
 };
 
 /// One statistic of one action: medians, the real p10–p90 and whether ours is outside.

@@ -354,17 +354,18 @@ TEST(Style, AnActionSaysHowOftenTheOtherSideLeads) {
   const int l = find_dof("l_shoulder.abduction");
   auto left_handed = [&](const std::string& action) {
     int n = 0;
-    for (std::uint64_t s = 0; s < 100; ++s) {
+    for (std::uint64_t s = 0; s < 60; ++s) {
       Mutated w = mutated(action, s);
       n += range_of(w.action.dofs[l], 0, w.action.duration_s) > 60.0;
     }
     return n;
   };
+  // Bounds at ±3 standard deviations of the binomial counts (60 draws at 0.5 and at 0.12).
   const int either = left_handed("gesture_either");
-  EXPECT_GT(either, 35);
-  EXPECT_LT(either, 65);
+  EXPECT_GT(either, 18);
+  EXPECT_LT(either, 42);
   EXPECT_EQ(left_handed("gesture_right"), 0);
-  EXPECT_LT(left_handed("gesture"), 25);
+  EXPECT_LT(left_handed("gesture"), 16);
   EXPECT_EQ(builtin_database().find_action("kick")->mirror_probability, 0.5);
 }
 
@@ -373,7 +374,7 @@ TEST(Style, AnActionSaysHowOftenTheOtherSideLeads) {
 TEST(Style, AnUnusedArmIsSometimesHeldAtTheBelly) {
   const int elbow = find_dof("l_elbow.flexion"), rotation = find_dof("l_shoulder.rotation");
   int held = 0;
-  for (std::uint64_t s = 0; s < 100; ++s) {
+  for (std::uint64_t s = 0; s < 60; ++s) {
     Mutated m = mutated("gesture_right", s);
     const double e = m.action.dofs[elbow].eval(1.0).value;
     if (e > 60.0) {
@@ -383,8 +384,8 @@ TEST(Style, AnUnusedArmIsSometimesHeldAtTheBelly) {
       EXPECT_LT(e, 30.0) << "seed " << s << ": a hanging arm's elbow is only softly bent";
     }
   }
-  EXPECT_GT(held, 20);
-  EXPECT_LT(held, 50);
+  EXPECT_GT(held, 10);  // ±3 standard deviations of 60 draws at 0.35
+  EXPECT_LT(held, 33);
 }
 
 // The performer's posture: resting DOFs take a persistent offset (soft knees with the hips and

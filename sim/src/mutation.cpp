@@ -33,24 +33,36 @@ int scale_channel(int c) {
   return norm_channel(hip >= 0 ? hip : c);
 }
 
-// Gives a leg's knee and ankle actionlets the velocity shape of the hip flexion actionlet that
-// spans the same time in the same unit, and moves their T by as much as the hip's moved from the
-// authored unit's, so that a swap or a T jitter drawn for the hip moves the three joints of the
-// leg together (the foot stays flat where the authored one was) while an authored lead of the
-// ankle and knee over the hip (a squat's knees going forward first) is kept.
+// The channel of unit d that drives channel c, or nullptr.
+const ChannelDesc* find_channel(const UnitDesc& d, int c) {
+  for (const ChannelDesc& ch : d.channels)
+    if (ch.channel == c) return &ch;
+  return nullptr;
+}
+
+// Makes actionlet `seg` (authored with T = authored_T) follow a hip flexion actionlet as drawn
+// (`hip`, authored with T = hip_authored_T): it takes the hip's velocity shape, and its T moves by
+// as much as the hip's did, so an authored lead over the hip is kept.
+void follow_hip(SegmentDesc& seg, double authored_T, const SegmentDesc& hip,
+                double hip_authored_T) {
+  const double lead = authored_T - hip_authored_T;
+  seg.shape = hip.shape;
+  seg.T = lead == 0.0 ? hip.T : std::clamp(hip.T + lead, 0.1, 0.9);
+}
+
+// Makes a leg's knee and ankle actionlets follow (follow_hip) the hip flexion actionlet that spans
+// the same time in the same unit, so that a swap or a T jitter drawn for the hip moves the three
+// joints of the leg together (the foot stays flat where the authored one was) while an authored
+// lead of the ankle and knee over the hip (a squat's knees going forward first) is kept.
 void couple_leg_chains(UnitDesc& u, const UnitDesc& authored) {
-  auto find = [](const UnitDesc& d, int c) {
-    return std::find_if(d.channels.begin(), d.channels.end(),
-                        [&](const ChannelDesc& x) { return x.channel == c; });
-  };
   for (ChannelDesc& ch : u.channels) {
     const int hip = leg_chain_hip(ch.channel);
-    const auto h = find(u, hip);
-    const auto h0 = find(authored, hip);
-    const auto c0 = find(authored, ch.channel);
-    if (hip < 0 || h == u.channels.end() || h0 == authored.channels.end() ||
-        c0 == authored.channels.end() || h0->segments.size() != h->segments.size() ||
-        c0->segments.size() != ch.segments.size())
+    if (hip < 0) continue;
+    const ChannelDesc* h = find_channel(u, hip);
+    const ChannelDesc* h0 = find_channel(authored, hip);
+    const ChannelDesc* c0 = find_channel(authored, ch.channel);
+    if (h == nullptr || h0 == nullptr || c0 == nullptr ||
+        h0->segments.size() != h->segments.size() || c0->segments.size() != ch.segments.size())
       continue;
     double t = 0;
     for (std::size_t i = 0; i < ch.segments.size(); ++i) {
@@ -59,11 +71,8 @@ void couple_leg_chains(UnitDesc& u, const UnitDesc& authored) {
       for (std::size_t k = 0; k < h->segments.size(); ++k) {
         const SegmentDesc& hs = h->segments[k];
         if (seg.kind == SegmentKind::kActionlet && hs.kind == SegmentKind::kActionlet &&
-            std::abs(th - t) < 1e-6 && std::abs(hs.duration_s - seg.duration_s) < 1e-6) {
-          seg.shape = hs.shape;
-          const double lead = c0->segments[i].T - h0->segments[k].T;
-          seg.T = lead == 0.0 ? hs.T : std::clamp(hs.T + lead, 0.1, 0.9);
-        }
+            std::abs(th - t) < 1e-6 && std::abs(hs.duration_s - seg.duration_s) < 1e-6)
+          follow_hip(seg, c0->segments[i].T, hs, h0->segments[k].T);
         th += hs.duration_s;
       }
       t += seg.duration_s;
@@ -71,11 +80,11 @@ void couple_leg_chains(UnitDesc& u, const UnitDesc& authored) {
   }
 }
 
-// Gives every actionlet of the pelvis's tilt the velocity shape of the hip flexion actionlet
-// (of any unit of the action) that spans the same time, and moves its T by as much as that hip's
-// moved, as couple_leg_chains() does for a knee and an ankle: a tilt the hips take up stays taken
-// up after the draws, so the planted feet stay flat. A tilt unit placed more than once, or an
-// actionlet without such a hip actionlet, keeps its own draws.
+// Makes every actionlet of the pelvis's tilt follow (follow_hip) the hip flexion actionlet (of any
+// unit of the action) that spans the same time, as couple_leg_chains() does for a knee and an
+// ankle: a tilt the hips take up stays taken up after the draws, so the planted feet stay flat. A
+// tilt unit placed more than once, or an actionlet without such a hip actionlet, keeps its own
+// draws.
 void couple_pelvis_tilt(Database& mutated, const Database& db, const ActionDesc& desc) {
   struct HipActionlet {
     double begin_s, duration_s, authored_T;
@@ -83,17 +92,10 @@ void couple_pelvis_tilt(Database& mutated, const Database& db, const ActionDesc&
   };
   std::vector<HipActionlet> hips;
   const int l_hip = find_dof("l_hip.flexion"), r_hip = find_dof("r_hip.flexion");
-  auto authored_channel = [&](const std::string& unit, int c) -> const ChannelDesc* {
-    const UnitDesc* u = db.find_unit(unit);
-    if (u == nullptr) return nullptr;
-    for (const ChannelDesc& ch : u->channels)
-      if (ch.channel == c) return &ch;
-    return nullptr;
-  };
   for (const UnitDesc& u : mutated.units)
     for (const ChannelDesc& ch : u.channels) {
       if (ch.channel != l_hip && ch.channel != r_hip) continue;
-      const ChannelDesc* a = authored_channel(u.name, ch.channel);
+      const ChannelDesc* a = find_channel(*db.find_unit(u.name), ch.channel);
       if (a == nullptr || a->segments.size() != ch.segments.size()) continue;
       for (const UnitUse& use : desc.uses) {
         if (use.unit != u.name) continue;
@@ -107,14 +109,14 @@ void couple_pelvis_tilt(Database& mutated, const Database& db, const ActionDesc&
       }
     }
   for (UnitDesc& u : mutated.units) {
-    const auto uses = std::count_if(desc.uses.begin(), desc.uses.end(),
-                                    [&](const UnitUse& x) { return x.unit == u.name; });
-    const auto use = std::find_if(desc.uses.begin(), desc.uses.end(),
-                                  [&](const UnitUse& x) { return x.unit == u.name; });
+    const UnitUse* use = nullptr;
+    int uses = 0;
+    for (const UnitUse& x : desc.uses)
+      if (x.unit == u.name && uses++ == 0) use = &x;
     if (uses != 1) continue;
     for (ChannelDesc& ch : u.channels) {
       if (ch.channel != kTiltChannel) continue;
-      const ChannelDesc* a = authored_channel(u.name, ch.channel);
+      const ChannelDesc* a = find_channel(*db.find_unit(u.name), ch.channel);
       if (a == nullptr || a->segments.size() != ch.segments.size()) continue;
       double t = use->at_s;
       for (std::size_t i = 0; i < ch.segments.size(); ++i) {
@@ -122,9 +124,7 @@ void couple_pelvis_tilt(Database& mutated, const Database& db, const ActionDesc&
         if (s.kind == SegmentKind::kActionlet)
           for (const HipActionlet& h : hips)
             if (std::abs(h.begin_s - t) < 1e-6 && std::abs(h.duration_s - s.duration_s) < 1e-6) {
-              const double lead = s.T - h.authored_T;
-              ch.segments[i].shape = h.drawn->shape;
-              ch.segments[i].T = lead == 0.0 ? h.drawn->T : std::clamp(h.drawn->T + lead, 0.1, 0.9);
+              follow_hip(ch.segments[i], s.T, *h.drawn, h.authored_T);
               break;
             }
         t += s.duration_s;

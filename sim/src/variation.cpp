@@ -206,7 +206,7 @@ bool resting(const Channel& ch) {
 // The body ends standing ~2·leg·sin a (0.1–0.25 m) from where it began; every knee/hip/ankle
 // pair keeps ankle = knee − hip flexion at each landing, so both feet are flat on the ground.
 int add_weight_shifts(Action& out, double amplitude_deg, double step_probability, double step_deg,
-                      Pcg32& rng, int& steps) {
+                      Pcg32& rng, int& steps_added) {
   const int lhip = find_dof("l_hip.abduction"), rhip = find_dof("r_hip.abduction");
   const int lknee = find_dof("l_knee.flexion"), rknee = find_dof("r_knee.flexion");
   const int obl = kDofCount + static_cast<int>(RootChannel::kObliquity);
@@ -245,34 +245,29 @@ int add_weight_shifts(Action& out, double amplitude_deg, double step_probability
   step_like.unit = std::string(kStepUnit);
   const double end = out.duration_s;
   double t = rng.uniform(0.1, 0.8);
-  int count = 0;
+  int count = 0, steps = 0;
   std::array<double, kAll> cur = rest;
   auto hold_to = [&](double t1) {
     for (std::size_t i = 0; i < kAll; ++i)
       if (active[i] && t1 > t) segs[i].push_back(silence(t, t1, cur[i], like));
     t = std::max(t, t1);
   };
-  auto move_to = [&](double t1, const std::array<double, kAll>& target) {
-    const double T = rng.uniform(0.4, 0.6);
-    for (std::size_t i = 0; i < kAll; ++i) {
-      if (!active[i]) continue;
-      const double v = std::clamp(target[i], lo[i], hi[i]);
-      if (std::abs(v - cur[i]) < 1e-9)
-        segs[i].push_back(silence(t, t1, cur[i], like));
-      else
-        segs[i].push_back(actionlet(t, t1, cur[i], v, T, like));
-      cur[i] = v;
-    }
-    t = t1;
-  };
-  // Channel i from its current value to v over [t0, t1] (a step's channels keep their own times).
-  auto piece = [&](std::size_t i, double t0, double t1, double v, double T) {
+  // Channel i from its current value to v (clamped to its range) over [t0, t1]: an actionlet
+  // labelled like `label`, or a silence where v is the current value.
+  auto piece = [&](std::size_t i, double t0, double t1, double v, double T, const Segment& label) {
     v = std::clamp(v, lo[i], hi[i]);
     if (std::abs(v - cur[i]) < 1e-9)
-      segs[i].push_back(silence(t0, t1, cur[i], step_like));
+      segs[i].push_back(silence(t0, t1, cur[i], label));
     else
-      segs[i].push_back(actionlet(t0, t1, cur[i], v, T, step_like));
+      segs[i].push_back(actionlet(t0, t1, cur[i], v, T, label));
     cur[i] = v;
+  };
+  // Every active channel to its target over [t, t1], with one T (a weight shift).
+  auto move_to = [&](double t1, const std::array<double, kAll>& target) {
+    const double T = rng.uniform(0.4, 0.6);
+    for (std::size_t i = 0; i < kAll; ++i)
+      if (active[i]) piece(i, t, t1, target[i], T, like);
+    t = t1;
   };
   // One half of a step over d seconds: leg `sw` (0 left, 1 right) lifts its foot (a quarter of
   // d: hip and knee flex as 1 : 2, so the foot rises 2–6 cm straight up), swings it to hip offset
@@ -290,23 +285,23 @@ int add_weight_shifts(Action& out, double amplitude_deg, double step_probability
     lift = std::min(lift, hi[ankle_sw] - rest[ankle_sw] + std::min(from, swing_to));
     const double T = rng.uniform(0.4, 0.6);
     // Lift.
-    piece(hip_sw, t0, ta, rest[hip_sw] + from + lift, 0.5);
-    piece(knee_sw, t0, ta, rest[knee_sw] + 2.0 * lift, 0.5);
-    piece(ankle_sw, t0, ta, rest[ankle_sw] + lift - from, 0.5);
-    piece(hip_st, t0, ta, cur[hip_st], 0.5);
-    piece(ankle_st, t0, ta, cur[ankle_st], 0.5);
+    piece(hip_sw, t0, ta, rest[hip_sw] + from + lift, 0.5, step_like);
+    piece(knee_sw, t0, ta, rest[knee_sw] + 2.0 * lift, 0.5, step_like);
+    piece(ankle_sw, t0, ta, rest[ankle_sw] + lift - from, 0.5, step_like);
+    piece(hip_st, t0, ta, cur[hip_st], 0.5, step_like);
+    piece(ankle_st, t0, ta, cur[ankle_st], 0.5, step_like);
     // Swing, the body carried over the stance foot.
-    piece(hip_sw, ta, tb, rest[hip_sw] + swing_to + lift, T);
-    piece(knee_sw, ta, tb, cur[knee_sw], T);
-    piece(ankle_sw, ta, tb, rest[ankle_sw] + lift - swing_to, T);
-    piece(hip_st, ta, tb, rest[hip_st] + stance_to, T);
-    piece(ankle_st, ta, tb, rest[ankle_st] - stance_to, T);
+    piece(hip_sw, ta, tb, rest[hip_sw] + swing_to + lift, T, step_like);
+    piece(knee_sw, ta, tb, cur[knee_sw], T, step_like);
+    piece(ankle_sw, ta, tb, rest[ankle_sw] + lift - swing_to, T, step_like);
+    piece(hip_st, ta, tb, rest[hip_st] + stance_to, T, step_like);
+    piece(ankle_st, ta, tb, rest[ankle_st] - stance_to, T, step_like);
     // Set down.
-    piece(hip_sw, tb, t1, rest[hip_sw] + swing_to, 0.5);
-    piece(knee_sw, tb, t1, rest[knee_sw], 0.5);
-    piece(ankle_sw, tb, t1, rest[ankle_sw] - swing_to, 0.5);
-    piece(hip_st, tb, t1, cur[hip_st], 0.5);
-    piece(ankle_st, tb, t1, cur[ankle_st], 0.5);
+    piece(hip_sw, tb, t1, rest[hip_sw] + swing_to, 0.5, step_like);
+    piece(knee_sw, tb, t1, rest[knee_sw], 0.5, step_like);
+    piece(ankle_sw, tb, t1, rest[ankle_sw] - swing_to, 0.5, step_like);
+    piece(hip_st, tb, t1, cur[hip_st], 0.5, step_like);
+    piece(ankle_st, tb, t1, cur[ankle_st], 0.5, step_like);
     for (std::size_t i = 0; i < kAll; ++i)
       if (active[i] && i != hip_sw && i != hip_st && i != ankle_st && i != knee_sw && i != ankle_sw)
         segs[i].push_back(silence(t0, t1, cur[i], step_like));
@@ -350,6 +345,7 @@ int add_weight_shifts(Action& out, double amplitude_deg, double step_probability
     hold_to(t + rng.uniform(0.3, 1.5));
   }
   hold_to(end);
+  steps_added += steps;
   if (count == 0 && steps == 0) return 0;
   for (std::size_t i = 0; i < kAll; ++i) {
     if (!active[i]) continue;

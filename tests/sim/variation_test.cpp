@@ -107,7 +107,7 @@ TEST(Variation, BadOptionsAreErrors) {
 TEST(Variation, IdlePartsOfTheBodyMove) {
   Action a = resting_action();
   VariationReport rep;
-  // Idle motion and weight shifts only (a step swings a knee through 40–55°).
+  // Idle motion and weight shifts only (a step bends the swing knee by 28–40°).
   Result<Action> v = vary(a, 42, VariationOptions{.step_probability = 0}, &rep);
   ASSERT_TRUE(v.ok()) << v.error().what();
   EXPECT_GT(rep.idle_actionlets, 20);
@@ -216,12 +216,7 @@ TEST(Variation, StandingPerformersStep) {
     for (int f = 0; f < c->frames; ++f) {
       z_lo = std::min(z_lo, c->root[f].position_m.z);
       z_hi = std::max(z_hi, c->root[f].position_m.z);
-      std::array<Vec3, kJointCount> p;
-      std::array<Mat3, kJointCount> r;
-      std::array<Vec3, 4> feet;
-      FkJob job{c->angles(f), c->root[f], c->height_m, p, r};
-      job.run();
-      job.foot_positions(feet);
+      const std::array<Vec3, 4> feet = test::feet_world(*c, f);
       const double l = std::min(feet[0].y, feet[1].y), rr = std::min(feet[2].y, feet[3].y);
       lift = std::max(lift, std::max(l, rr));
     }

@@ -370,8 +370,9 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
         vary(*built, hash_mix({seed, static_cast<std::uint64_t>(attempt)}), vo, &vr);
     if (!varied.ok() || skate(*varied) > skate_limit) continue;
     m.records.push_back({fmt::format(
-        "variation: {} idle actionlets, {} weight shifts, {} steps, {} turning points moved",
-        vr.idle_actionlets, vr.weight_shifts, vr.steps, vr.moved_points)});
+        "variation: {} idle actionlets, {} weight shifts, {} steps, {} gestures, {} turning "
+        "points moved",
+        vr.idle_actionlets, vr.weight_shifts, vr.steps, vr.gestures, vr.moved_points)});
     m.action = std::move(varied).value();
     return m;
   }

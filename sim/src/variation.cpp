@@ -357,6 +357,88 @@ int add_weight_shifts(Action& out, double amplitude_deg, double step_probability
   return count;
 }
 
+// Gestures of an arm the action leaves at rest (its shoulder's three DOFs and its elbow each one
+// silence over the whole action), with probability `probability` per arm: from 0.1–0.9 s on,
+// until the action ends, the arm rises forward and out (shoulder flexion +20–65°, abduction
+// +5–30°, rotation −10–+25°, elbow +25–75°, over 0.35–0.7 s), the forearm beats 0–3 times
+// (elbow ∓15–35° and back, 0.2–0.4 s each way: pointing, beckoning, talking with the hand),
+// stays 0–0.4 s and comes back down (0.4–0.8 s), then rests 0.1–1.2 s. People who wave, point or
+// call with one hand do not hold the other dead still: the dev set's one-handed waver moves the
+// other wrist by 0.1–0.3 of stature per 1.2 s at 0.35–0.8 stature/s; a forest told our waves
+// from real ones by the stillness of the free arm alone.
+int add_arm_gestures(Action& out, double probability, Pcg32& rng) {
+  int count = 0;
+  const double end = out.duration_s;
+  for (const char* side : {"l", "r"}) {
+    const std::array<int, 4> arm{find_dof(fmt::format("{}_shoulder.flexion", side).c_str()),
+                                 find_dof(fmt::format("{}_shoulder.abduction", side).c_str()),
+                                 find_dof(fmt::format("{}_shoulder.rotation", side).c_str()),
+                                 find_dof(fmt::format("{}_elbow.flexion", side).c_str())};
+    const bool go = rng.uniform() < probability;
+    if (!go || !std::all_of(arm.begin(), arm.end(), [&](int k) { return resting(out.channel(k)); }))
+      continue;
+    std::array<double, 4> rest{}, cur{}, lo{}, hi{};
+    std::array<std::vector<Segment>, 4> segs;
+    for (std::size_t i = 0; i < arm.size(); ++i) {
+      rest[i] = cur[i] = out.channel(arm[i]).segments[0].piece.start;
+      limits_of(arm[i], lo[i], hi[i]);
+    }
+    Segment like = out.channel(arm[0]).segments[0];
+    like.unit = "gesture";
+    double t = 0.0;
+    auto hold_to = [&](double t1) {
+      for (std::size_t i = 0; i < arm.size(); ++i)
+        if (t1 > t) segs[i].push_back(silence(t, t1, cur[i], like));
+      t = std::max(t, t1);
+    };
+    // Every channel to its target over [t, t + d] with one T (a silence where it stays).
+    auto move_to = [&](double d, const std::array<double, 4>& target) {
+      const double T = rng.uniform(0.35, 0.65);
+      for (std::size_t i = 0; i < arm.size(); ++i) {
+        const double v = std::clamp(target[i], lo[i], hi[i]);
+        if (std::abs(v - cur[i]) < 1e-9)
+          segs[i].push_back(silence(t, t + d, cur[i], like));
+        else
+          segs[i].push_back(actionlet(t, t + d, cur[i], v, T, like));
+        cur[i] = v;
+      }
+      t += d;
+    };
+    hold_to(rng.uniform(0.1, 0.9));
+    for (;;) {
+      const std::array<double, 4> up{
+          rest[0] + rng.uniform(20.0, 65.0), rest[1] + rng.uniform(5.0, 30.0),
+          rest[2] + rng.uniform(-10.0, 25.0), rest[3] + rng.uniform(25.0, 75.0)};
+      const double rise = rng.uniform(0.35, 0.7), stay = rng.uniform(0.0, 0.4),
+                   down = rng.uniform(0.4, 0.8);
+      const int beats = static_cast<int>(rng.below(4));
+      const double beat_deg = rng.uniform(15.0, 35.0), beat_s = rng.uniform(0.2, 0.4);
+      if (t + rise + 2.0 * beats * beat_s + stay + down > end) break;
+      move_to(rise, up);
+      for (int b = 0; b < beats; ++b) {
+        std::array<double, 4> beat = cur;
+        beat[3] = cur[3] - beat_deg;
+        const double back = cur[3];
+        move_to(beat_s, beat);
+        beat[3] = back;
+        move_to(beat_s, beat);
+      }
+      hold_to(t + stay);
+      move_to(down, rest);
+      ++count;
+      hold_to(std::min(end, t + rng.uniform(0.1, 1.2)));
+    }
+    hold_to(end);
+    if (segs[0].empty()) continue;
+    for (std::size_t i = 0; i < arm.size(); ++i) {
+      segs[i].back().end_s = end;
+      segs[i].back().piece.t1 = end;
+      out.channel(arm[i]).segments = std::move(segs[i]);
+    }
+  }
+  return count;
+}
+
 // True when leg DOF `dof` moves in step with its mirror: the same silences and actionlets at the
 // same times (a squat, a jump's dip and take-off: both feet planted). Such legs draw their idle
 // motion and jitter from the left side's streams, so that they keep moving together. Drawn
@@ -411,7 +493,7 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
   if (!in(o.extreme_jitter, 0, 0.3) || !in(o.extreme_jitter_deg, 0, 5) ||
       !in(o.timing_jitter, 0, 0.3) || !in(o.heading_drift_deg, 0, 30) ||
       !in(o.standing_turn_deg, 0, 30) || !in(o.weight_shift_deg, 0, 10) ||
-      !in(o.step_probability, 0, 1) || !in(o.step_deg, 0, 15))
+      !in(o.step_probability, 0, 1) || !in(o.step_deg, 0, 15) || !in(o.gesture_probability, 0, 1))
     return fail("variation", "jitters outside their ranges (sim/README.md, \"Variation\")");
   VariationReport local;
   VariationReport& rep = report ? *report : local;
@@ -425,6 +507,11 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
         hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kVariationStream, 2, 0}));
     rep.weight_shifts = add_weight_shifts(out, s * o.weight_shift_deg, o.step_probability,
                                           s * o.step_deg, rng, rep.steps);
+  }
+  if (o.gesture_probability > 0) {
+    Pcg32 rng(
+        hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kVariationStream, 3, 0}));
+    rep.gestures = add_arm_gestures(out, s * o.gesture_probability, rng);
   }
   for (int c = 0; c < kChannelCount; ++c) {
     const bool yaw = c == kYaw;

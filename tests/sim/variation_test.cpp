@@ -100,6 +100,7 @@ TEST(Variation, BadOptionsAreErrors) {
   bad([](VariationOptions& o) { o.idle_scale = -1; }, "idle_scale");
   bad([](VariationOptions& o) { o.idle_min_hold_s = 0.01; }, "idle_min_hold_s");
   bad([](VariationOptions& o) { o.timing_jitter = 0.5; }, "variation");
+  bad([](VariationOptions& o) { o.gesture_probability = 1.5; }, "variation");
 }
 
 // Idle parts are never frozen: while one arm waves the legs, the other arm, the trunk, the head
@@ -107,8 +108,10 @@ TEST(Variation, BadOptionsAreErrors) {
 TEST(Variation, IdlePartsOfTheBodyMove) {
   Action a = resting_action();
   VariationReport rep;
-  // Idle motion and weight shifts only (a step bends the swing knee by 28–40°).
-  Result<Action> v = vary(a, 42, VariationOptions{.step_probability = 0}, &rep);
+  // Idle motion and weight shifts only (a step bends the swing knee by 28–40°, a gesture lifts
+  // the free arm by 20–65°).
+  Result<Action> v =
+      vary(a, 42, VariationOptions{.step_probability = 0, .gesture_probability = 0}, &rep);
   ASSERT_TRUE(v.ok()) << v.error().what();
   EXPECT_GT(rep.idle_actionlets, 20);
   for (const char* dof : {"l_knee.flexion", "l_hip.abduction", "vl5.flexion", "skullbase.flexion",
@@ -368,9 +371,11 @@ TEST(Style, AnActionSaysHowOftenTheOtherSideLeads) {
 // hanging: the elbow bends 75–100° and the forearm turns in across the body.
 TEST(Style, AnUnusedArmIsSometimesHeldAtTheBelly) {
   const int elbow = find_dof("l_elbow.flexion"), rotation = find_dof("l_shoulder.rotation");
+  MutationOptions o;
+  o.variation.gesture_probability = 0;  // the held or hanging arm stays where the posture put it
   int held = 0;
   for (std::uint64_t s = 0; s < 60; ++s) {
-    Mutated m = mutated("gesture_right", s);
+    Mutated m = mutated("gesture_right", s, o);
     const double e = m.action.dofs[elbow].eval(1.0).value;
     if (e > 60.0) {
       ++held;
@@ -381,6 +386,44 @@ TEST(Style, AnUnusedArmIsSometimesHeldAtTheBelly) {
   }
   EXPECT_GT(held, 10);  // ±3 standard deviations of 60 draws at 0.35
   EXPECT_LT(held, 33);
+}
+
+// An arm the action leaves at rest gestures: it rises forward and out, its forearm beats and it
+// comes back down to where it rested, each a whole actionlet; an arm the action uses is left
+// exactly as it was (the gestures draw from their own stream).
+TEST(Variation, AnArmAtRestGestures) {
+  Action a = resting_action();
+  const std::array<int, 4> free_arm{find_dof("l_shoulder.flexion"),
+                                    find_dof("l_shoulder.abduction"),
+                                    find_dof("l_shoulder.rotation"), find_dof("l_elbow.flexion")};
+  VariationReport still_rep, rep;
+  Result<Action> still = vary(a, 9, VariationOptions{.gesture_probability = 0}, &still_rep);
+  Result<Action> v = vary(a, 9, VariationOptions{.gesture_probability = 1}, &rep);
+  ASSERT_TRUE(still.ok() && v.ok());
+  EXPECT_EQ(still_rep.gestures, 0);
+  EXPECT_GE(rep.gestures, 1);
+  EXPECT_LE(rep.gestures, 4);  // each at least 0.85 s, in 4 s
+  const int sf = free_arm[0], el = free_arm[3];
+  EXPECT_LT(range_of(still->dofs[sf], 0, a.duration_s), 2.0 * idle_amplitude_deg(sf) + 1e-9);
+  EXPECT_GT(range_of(v->dofs[sf], 0, a.duration_s), 15.0);
+  EXPECT_GT(range_of(v->dofs[el], 0, a.duration_s), 20.0);
+  int gesture_actionlets = 0;
+  for (int d : free_arm)
+    for (const Segment& g : v->dofs[d].segments)
+      if (g.unit.rfind("gesture", 0) == 0 && g.kind == SegmentKind::kActionlet) {
+        ++gesture_actionlets;
+        EXPECT_TRUE(g.is_whole_actionlet()) << dofs()[d].name << " at " << g.begin_s;
+      }
+  EXPECT_GT(gesture_actionlets, 8);
+  // The waving arm is the action's own: bit-identical with and without the gestures.
+  for (const char* n : {"r_shoulder.abduction", "r_elbow.flexion"})
+    for (double t = 0; t <= a.duration_s; t += 0.01)
+      EXPECT_EQ(v->dofs[find_dof(n)].eval(t).value, still->dofs[find_dof(n)].eval(t).value) << n;
+  for (std::uint64_t seed = 0; seed < 8; ++seed) {
+    Result<Action> g = vary(a, seed, VariationOptions{.gesture_probability = 1});
+    ASSERT_TRUE(g.ok()) << g.error().what();
+    test::expect_smooth(*g, fmt::format("gestures, seed {}", seed));
+  }
 }
 
 // The performer's posture: resting DOFs take a persistent offset (soft knees with the hips and

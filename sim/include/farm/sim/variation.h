@@ -40,8 +40,9 @@ struct VariationOptions {
   double standing_turn_deg = 10.0;  ///< amplitude of the heading's wander otherwise, [0, 30]
   double weight_shift_deg = 4.0;    ///< largest hip ab/adduction of a weight shift, [0, 10]
   double step_probability = 0.35;   ///< share of those events that are a step instead, [0, 1]
-  double step_deg = 7.0;    ///< largest hip flexion of a repositioning step, [0, 15] (~0.2 m)
-  bool locomotion = false;  ///< the action travels (heading_drift_deg applies)
+  double step_deg = 7.0;  ///< largest hip flexion of a repositioning step, [0, 15] (~0.2 m)
+  double gesture_probability = 0.4;  ///< chance that an arm left at rest gestures, [0, 1]
+  bool locomotion = false;           ///< the action travels (heading_drift_deg applies)
 };
 
 /// Counts of what vary() changed.
@@ -49,6 +50,7 @@ struct VariationReport {
   int idle_actionlets = 0;  ///< actionlets added in place of silences
   int weight_shifts = 0;    ///< weight shifts added
   int steps = 0;            ///< repositioning steps added
+  int gestures = 0;         ///< gestures of an arm the action leaves at rest
   int moved_points = 0;     ///< turning points whose value or time moved
 };
 
@@ -58,7 +60,8 @@ double idle_amplitude_deg(int channel);
 
 /// Adds the variation to `action`. Every draw comes from
 /// Pcg32(hash_mix(seed, Stream::kMotion, kVariationStream, pass, channel)) (the weight shifts,
-/// which move several channels together, from pass 2 and channel 0; a leg's knee and ankle
+/// which move several channels together, from pass 2 and channel 0; a resting arm's gestures
+/// from pass 3 and channel 0; a leg's knee and ankle
 /// jitter from its hip flexion's channel, so the three turn together; a leg that moves in step
 /// with the other — the same silences and actionlets at the same times, as in a squat or a
 /// jump — draws from the left leg's channels, so both legs keep moving together), so a channel's

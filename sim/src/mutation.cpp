@@ -33,6 +33,34 @@ int scale_channel(int c) {
   return norm_channel(hip >= 0 ? hip : c);
 }
 
+// The largest amplitude factor k ≥ 1 that keeps channel c of unit u — every value start·k,
+// (start + Σ amplitudes)·k along the way — inside c's limits (1e300 for an unlimited channel;
+// 1 where the authored channel already touches a limit).
+double limit_factor(const ChannelDesc& ch) {
+  double lo = -1e300, hi = 1e300;
+  if (ch.channel < kDofCount) {
+    lo = dofs()[ch.channel].min_deg;
+    hi = dofs()[ch.channel].max_deg;
+  } else if (ch.channel >= kTiltChannel) {
+    hi = kPelvisLimitsDeg[static_cast<std::size_t>(ch.channel - kTiltChannel)];
+    lo = -hi;
+  } else {
+    return 1e300;  // the root's translation and heading have no limits
+  }
+  double v = ch.start, cap = 1e300;
+  auto bound = [&](double x) {
+    if (x > 0) cap = std::min(cap, hi / x);
+    if (x < 0) cap = std::min(cap, lo / x);
+  };
+  bound(v);
+  for (const SegmentDesc& seg : ch.segments) {
+    if (seg.kind != SegmentKind::kActionlet) continue;
+    v += seg.amplitude;
+    bound(v);
+  }
+  return std::max(cap, 1.0);
+}
+
 // The channel of unit d that drives channel c, or nullptr.
 const ChannelDesc* find_channel(const UnitDesc& d, int c) {
   for (const ChannelDesc& ch : d.channels)
@@ -315,6 +343,15 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
     for (int c = 0; c < kChannelCount; ++c) scale[c] = 1.0;
     for (int c = 0; c < kChannelCount; ++c)
       if (norm_channel(c) == c) scale[c] = 1.0 + jitter(rng, s * opt.amplitude_jitter);
+    // A factor that would carry an authored extreme past its joint's limit stops at the limit
+    // (for every channel scaled with it): a squat's knee authored at 145° of 150 reaches its
+    // full depth as often as real squatters do, where redrawing such draws left only the
+    // shallower ones (sim median 124°, dev set 137–150°).
+    for (const std::string& name : used)
+      for (const ChannelDesc& ch : db.find_unit(name)->channels) {
+        const int g = scale_channel(ch.channel);
+        scale[g] = std::min(scale[g], std::max(1.0, limit_factor(ch)));
+      }
     for (int c = 0; c < kChannelCount; ++c) scale[c] = scale[scale_channel(c)];
 
     for (const std::string& name : used) {

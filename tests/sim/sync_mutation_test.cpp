@@ -104,6 +104,37 @@ TEST(Mutation, JointLimitsHoldOverAThousandMutations) {
   EXPECT_GT(changed, 900);  // mutation really changes things
 }
 
+// An amplitude drawn larger than the authored one stops at the joint's limit instead of being
+// redrawn: an elbow authored to 145° (limit 150°) reaches 150° in about 40 % of the clips
+// (factors 1.034–1.2 of 0.8–1.2) and never passes it. Redrawn, no clip would reach it.
+TEST(Mutation, AnAmplitudeDrawnPastALimitStopsAtIt) {
+  Result<Database> db = parse_database(R"({"format": "actionfarm.actions", "version": 1,
+    "units": [{"name": "bend", "type": "joint", "channels": {"l_elbow.flexion": {"start": 0,
+      "segments": [{"silence_s": 0.2}, {"amplitude": 145, "duration_s": 0.6},
+                   {"amplitude": -145, "duration_s": 0.6}, {"silence_s": 0.2}]}}}],
+    "actions": [{"name": "bend", "duration_s": 1.6, "mirror_probability": 0,
+                 "units": [{"unit": "bend"}]}]})",
+                                       "bend.json");
+  ASSERT_TRUE(db.ok()) << db.error().what();
+  MutationOptions o;
+  o.variation.strength = 0;  // the amplitude factor alone
+  o.posture_scale = 0;
+  const int elbow = find_dof("l_elbow.flexion");
+  int at_limit = 0;
+  for (std::uint64_t s = 0; s < 60; ++s) {
+    Result<Mutated> m = mutate(*db, db->actions[0], hash_mix({99, s}), o);
+    ASSERT_TRUE(m.ok()) << m.error().what();
+    EXPECT_EQ(m->attempts, 1) << "seed " << s << ": no draw is redrawn for the limit";
+    double lo = 0, hi = 0;
+    m->action.dofs[elbow].range(0, m->action.duration_s, lo, hi);
+    EXPECT_LE(hi, 150.0 + 1e-9);
+    EXPECT_GE(hi, 0.8 * 145.0 - 1e-9);
+    at_limit += hi > 150.0 - 1e-6;
+  }
+  EXPECT_GT(at_limit, 12);  // binomial(60, 0.41): mean 25, 3σ 11.4
+  EXPECT_LT(at_limit, 38);
+}
+
 TEST(Mutation, SwapsVelocityFunctionsAndPerturbsParameters) {
   const Database& db = builtin_database();
   const ActionDesc& walk = *db.find_action("walk");

@@ -228,7 +228,7 @@ void apply_posture(ActionDesc& d, const Action& authored, double scale, Pcg32& r
                    std::vector<MutationRecord>& records) {
   std::array<double, kDofCount> off{};
   auto dof = [](const char* n) { return find_dof(n); };
-  const double knee = rng.uniform(6.0, 30.0);
+  const double knee = rng.uniform(10.0, 36.0);
   for (const char* side : {"l", "r"}) {
     const double k = std::max(0.0, knee + rng.uniform(-2.0, 2.0));
     off[dof(fmt::format("{}_knee.flexion", side).c_str())] += k;

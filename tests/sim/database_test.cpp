@@ -117,11 +117,10 @@ TEST(Database, BuildErrorsNameTheActionAndUnit) {
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.error().what().find("no_such_unit"), std::string::npos) << r.error().what();
   a = *db.find_action("punch");
-  a.uses[2].at_s = 0.5;  // the left punch now overlaps... a different arm: fine; overlap the trunk
-  a.uses[3].at_s = 0.5;
+  a.uses[2].at_s = 0.5;  // a left punch's trunk unit, moved onto the right punch
   r = build_action(db, a);
   ASSERT_FALSE(r.ok());
-  EXPECT_NE(r.error().what().find("vl5.rotation"), std::string::npos) << r.error().what();
+  EXPECT_NE(r.error().what().find("'punch_trunk' ends"), std::string::npos) << r.error().what();
   a = *db.find_action("walk");
   a.sync.push_back({"l_knee.flexion", "r_knee.flexion", 1, 0, 1, 0});
   r = build_action(db, a);

@@ -437,8 +437,8 @@ TEST(Style, PostureOffsetsTheRestingDofs) {
   for (std::uint64_t s = 0; s < 20; ++s) {
     Mutated m = mutated("gesture", s, o);
     const double k = m.action.dofs[knee].eval(1.0).value;
-    EXPECT_GE(k, 4.0);
-    EXPECT_LE(k, 32.0);
+    EXPECT_GE(k, 8.0);
+    EXPECT_LE(k, 38.0);
     knees.insert(k);
     EXPECT_EQ(range_of(m.action.dofs[knee], 0, m.action.duration_s), 0.0);
     EXPECT_NEAR(m.action.dofs[hip].eval(1.0).value, m.desc.pose[hip], 1e-12);

@@ -33,6 +33,9 @@ int scale_channel(int c) {
   return norm_channel(hip >= 0 ? hip : c);
 }
 
+// Share of the velocity swaps and T jitter that a locomotion action's channels take.
+constexpr double kGaitShare = 0.3;
+
 // The largest amplitude factor k ≥ 1 that keeps channel c of unit u — every value start·k,
 // (start + Σ amplitudes)·k along the way — inside c's limits (1e300 for an unlimited channel;
 // 1 where the authored channel already touches a limit).
@@ -360,6 +363,9 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
       for (ChannelDesc& ch : u.channels) {
         double k = scale[ch.channel];
         ch.start *= k;
+        // A walker's or runner's stride keeps its velocity shapes (kGaitShare of the swaps and
+        // T jitter): a stance hip or pelvis given a kick's profile surges the pelvis each step.
+        const double g = desc.locomotion ? kGaitShare : 1.0;
         for (std::size_t i = 0; i < ch.segments.size(); ++i) {
           SegmentDesc& seg = ch.segments[i];
           seg.duration_s *= tempo;
@@ -367,7 +373,7 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
           seg.amplitude *= k;
           std::string where =
               fmt::format("units[{}].{}.segments[{}]", name, channel_name(ch.channel), i);
-          if (rng.uniform() < s * opt.swap_probability) {
+          if (rng.uniform() < g * s * opt.swap_probability) {
             auto it = pool.find({norm_channel(ch.channel), seg.amplitude > 0 ? 1 : -1});
             if (it != pool.end() && !it->second.empty()) {
               const Velocity& v =
@@ -379,7 +385,7 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
               seg.T = v.T;
             }
           }
-          double T = std::clamp(seg.T + jitter(rng, s * opt.T_jitter), 0.1, 0.9);
+          double T = std::clamp(seg.T + jitter(rng, g * s * opt.T_jitter), 0.1, 0.9);
           seg.T = T;
         }
       }

@@ -69,6 +69,10 @@ Segment actionlet(double b, double e, double from, double to, double T, const Se
   return piece_segment(b, e, from, to, T, like);
 }
 
+// Share of the turning-point jitter that a locomotion action's leg chains (hip flexion, knee,
+// ankle) take.
+constexpr double kGaitJitter = 0.3;
+
 // A step's pieces keep their values and times: each landing has both feet flat only as drawn.
 constexpr std::string_view kStepUnit = "step";
 
@@ -549,8 +553,12 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
       // legs that move in step draw one stream (stream_channels).
       Pcg32 rng(hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kVariationStream, 1,
                           static_cast<std::uint64_t>(streams[1])}));
-      jitter_points(ch.segments, out.duration_s, s * o.extreme_jitter, s * o.extreme_jitter_deg,
-                    s * o.timing_jitter, lo, hi, rng, rep.moved_points);
+      // A stride's hip, knee and ankle vary as little as real gait does (stride-to-stride
+      // variability of a few per cent); jittered like a gesture, every step surges the pelvis.
+      const double g = o.locomotion ? kGaitJitter : 1.0;
+      jitter_points(ch.segments, out.duration_s, g * s * o.extreme_jitter,
+                    g * s * o.extreme_jitter_deg, g * s * o.timing_jitter, lo, hi, rng,
+                    rep.moved_points);
     }
   }
   Status limits = check_limits(out, action.name);

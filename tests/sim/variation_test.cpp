@@ -130,6 +130,48 @@ TEST(Variation, IdlePartsOfTheBodyMove) {
     EXPECT_GT(range_of(v->channel(c), 0, v->duration_s), 0.2) << channel_name(c);
 }
 
+// A mutated walk keeps the authored walk's even pace: the pelvis ground speed, smoothed over 0.1 s,
+// varies inside each 1.2 s window by p90 − p10 ≈ 0.3 m/s as authored (real walkers 0.27–0.42);
+// with the stride's velocity shapes swapped and jittered like a gesture's, the median over
+// mutated walks was 0.72 m/s (a surge every step).
+TEST(Variation, AMutatedWalkKeepsAnEvenPace) {
+  const int pelvis = find_joint("sacroiliac");
+  auto percentile = [](std::vector<double> v, double p) {
+    std::sort(v.begin(), v.end());
+    return v[static_cast<std::size_t>(p * static_cast<double>(v.size() - 1))];
+  };
+  std::vector<double> variation;
+  for (std::uint64_t seed = 0; seed < 12; ++seed) {
+    Mutated m = mutated("walk", hash_mix({31, seed}));
+    Result<Clip> clip = compile(m.action, CompileOptions{.fps = 30});
+    ASSERT_TRUE(clip.ok());
+    const int n = clip->frames;
+    std::vector<Vec3> p(static_cast<std::size_t>(n));
+    for (int k = 0; k < n; ++k) {
+      std::array<Vec3, kJointCount> pos;
+      std::array<Mat3, kJointCount> rot;
+      FkJob{clip->angles(k), clip->root[k], clip->height_m, pos, rot}.run();
+      p[static_cast<std::size_t>(k)] = pos[static_cast<std::size_t>(pelvis)];
+    }
+    std::vector<double> speed(static_cast<std::size_t>(n), 0.0);
+    for (int k = 1; k + 1 < n; ++k) {
+      const Vec3 d = p[static_cast<std::size_t>(k + 1)] - p[static_cast<std::size_t>(k - 1)];
+      speed[static_cast<std::size_t>(k)] = std::hypot(d.x, d.z) * 15.0;  // central, 30 fps
+    }
+    for (int w = 1; w + 36 < n; w += 18) {
+      std::vector<double> smooth;
+      for (int k = w + 1; k + 1 < w + 36; ++k)
+        smooth.push_back((speed[static_cast<std::size_t>(k - 1)] +
+                          speed[static_cast<std::size_t>(k)] +
+                          speed[static_cast<std::size_t>(k + 1)]) /
+                         3.0);
+      variation.push_back(percentile(smooth, 0.9) - percentile(smooth, 0.1));
+    }
+  }
+  EXPECT_LT(percentile(variation, 0.5), 0.5) << "median p90 − p10 of the walking speed, m/s";
+  EXPECT_GT(percentile(variation, 0.9), percentile(variation, 0.1)) << "strides still differ";
+}
+
 // No two strides are the same: every extreme of the walking hip differs from the one a stride
 // earlier, by less than the stride's own amplitude.
 TEST(Variation, NoTwoCyclesAreIdentical) {

@@ -36,9 +36,9 @@ int scale_channel(int c) {
 // Share of the velocity swaps and T jitter that a locomotion action's channels take.
 constexpr double kGaitShare = 0.3;
 
-// The largest amplitude factor k ≥ 1 that keeps channel c of unit u — every value start·k,
-// (start + Σ amplitudes)·k along the way — inside c's limits (1e300 for an unlimited channel;
-// 1 where the authored channel already touches a limit).
+// The largest amplitude factor k ≥ 1 that keeps a unit's channel — every value start·k,
+// (start + Σ amplitudes)·k along the way — inside the channel's limits (1e300 for the root's
+// translation and heading; 1 where the authored channel already reaches a limit).
 double limit_factor(const ChannelDesc& ch) {
   double lo = -1e300, hi = 1e300;
   if (ch.channel < kDofCount) {

@@ -69,8 +69,7 @@ Segment actionlet(double b, double e, double from, double to, double T, const Se
   return piece_segment(b, e, from, to, T, like);
 }
 
-// Share of the turning-point jitter that a locomotion action's leg chains (hip flexion, knee,
-// ankle) take.
+// Share of the turning-point jitter that a locomotion action's channels take (pass 5).
 constexpr double kGaitJitter = 0.3;
 
 // A step's pieces keep their values and times: each landing has both feet flat only as drawn.
@@ -553,8 +552,8 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
       // legs that move in step draw one stream (stream_channels).
       Pcg32 rng(hash_mix({seed, static_cast<std::uint64_t>(Stream::kMotion), kVariationStream, 1,
                           static_cast<std::uint64_t>(streams[1])}));
-      // A stride's hip, knee and ankle vary as little as real gait does (stride-to-stride
-      // variability of a few per cent); jittered like a gesture, every step surges the pelvis.
+      // A stride varies as little as real gait does (stride-to-stride variability of a few per
+      // cent); its legs and pelvis jittered like a gesture's, every step surged the pelvis.
       const double g = o.locomotion ? kGaitJitter : 1.0;
       jitter_points(ch.segments, out.duration_s, g * s * o.extreme_jitter,
                     g * s * o.extreme_jitter_deg, g * s * o.timing_jitter, lo, hi, rng,

@@ -160,9 +160,11 @@ Status write_outputs(const sim::Clip& clip, const Outputs& o, const std::vector<
 }
 
 int run_motion(const MotionArgs& a) {
-  if (!(a.fps > 0)) return report(fail("--fps", fmt::format("fps = {} must be > 0", a.fps)));
-  if (a.duration_s && !(*a.duration_s > 0))
-    return report(fail("--duration", fmt::format("duration = {} s must be > 0", *a.duration_s)));
+  if (!(a.fps > 0 && a.fps <= sim::kMaxFps))
+    return report(fail("--fps", fmt::format("fps = {} is outside (0, {}]", a.fps, sim::kMaxFps)));
+  if (a.duration_s && !(*a.duration_s > 0 && *a.duration_s <= sim::kMaxDurationS))
+    return report(fail("--duration", fmt::format("duration = {} s is outside (0, {}] s",
+                                                 *a.duration_s, sim::kMaxDurationS)));
   if (!(a.height_m > 0.5 && a.height_m < 2.5))
     return report(fail("--height", fmt::format("height = {} m is outside (0.5, 2.5)", a.height_m)));
   sim::JunctionStrategy strategy{};
@@ -315,7 +317,8 @@ int run_cameras(const CamerasArgs& a) {
     if (!c.ok()) return report(c.error());
     clip = std::move(c).value();
   } else {
-    if (!(a.fps > 0)) return report(fail("--fps", fmt::format("fps = {} must be > 0", a.fps)));
+    if (!(a.fps > 0 && a.fps <= sim::kMaxFps))
+      return report(fail("--fps", fmt::format("fps = {} is outside (0, {}]", a.fps, sim::kMaxFps)));
     const sim::ActionDesc* d = sim::builtin_database().find_action(a.action);
     if (d == nullptr) return report(fail("--action", fmt::format("unknown action '{}'", a.action)));
     Result<sim::Action> act = sim::build_action(sim::builtin_database(), *d);

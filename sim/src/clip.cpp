@@ -44,12 +44,13 @@ void feet_at(std::span<const double, kDofCount> angles, const RootState& root, d
 }  // namespace
 
 Result<Clip> compile(const Action& action, const CompileOptions& opt) {
-  if (!(opt.fps > 0) || !std::isfinite(opt.fps))
-    return fail("fps", fmt::format("fps = {} must be > 0", opt.fps));
+  if (!(opt.fps > 0 && opt.fps <= kMaxFps))
+    return fail("fps", fmt::format("fps = {} is outside (0, {}]", opt.fps, kMaxFps));
   if (!(opt.height_m > 0))
     return fail("height_m", fmt::format("height {} m must be > 0", opt.height_m));
-  if (!(action.duration_s > 0))
-    return fail(action.name, fmt::format("duration {} s must be > 0", action.duration_s));
+  if (!(action.duration_s > 0 && action.duration_s <= kMaxDurationS))
+    return fail(action.name, fmt::format("duration {} s is outside (0, {}] s", action.duration_s,
+                                         kMaxDurationS));
   Clip clip;
   clip.name = action.name;
   clip.fps = opt.fps;

@@ -498,6 +498,9 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
       !in(o.standing_turn_deg, 0, 30) || !in(o.weight_shift_deg, 0, 10) ||
       !in(o.step_probability, 0, 1) || !in(o.step_deg, 0, 15) || !in(o.gesture_probability, 0, 1))
     return fail("variation", "jitters outside their ranges (sim/README.md, \"Variation\")");
+  if (!(action.duration_s > 0 && action.duration_s <= kMaxDurationS))
+    return fail(action.name, fmt::format("duration {} s is outside (0, {}] s", action.duration_s,
+                                         kMaxDurationS));
   VariationReport local;
   VariationReport& rep = report ? *report : local;
   rep = {};

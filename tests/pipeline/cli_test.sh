@@ -156,6 +156,12 @@ expect_error 2 "fps = 0" motion --action walk --fps 0 --out "$work/x.json"
 expect_error 2 "fps = -3" motion --action walk --fps -3 --out "$work/x.json"
 expect_error 2 "duration = -1" motion --action walk --duration -1 --out "$work/x.json"
 expect_error 2 "duration = 0" motion --action walk --duration 0 --out "$work/x.json"
+# Sizes past the documented maxima are refused before anything is built (issue 18: --duration 1e9
+# grew to 7 GB and aborted).
+expect_error 2 "duration = 1000000000 s is outside (0, 600] s" motion --action walk --mutate --duration 1e9 --out "$work/x.json"
+expect_error 2 "fps = 1000000 is outside (0, 1000]" motion --action walk --fps 1e6 --out "$work/x.json"
+printf '{"format": "actionfarm.actions", "version": 1, "units": [], "actions": [{"name": "long", "duration_s": 1e308, "units": []}]}' >"$work/long.json"
+expect_error 2 "actions[0].duration_s" motion --db "$work/long.json" --action long --mutate --out "$work/x.json"
 expect_error 2 "does not exist" motion --action walk --out "$work/no/such/dir/x.json"
 expect_error 2 "--bvh" motion --action walk --out "$work/x.json" --bvh "$work/no/x.bvh"
 expect_error 2 "unknown strategy 'glue'" motion --sequence walk,run --junction glue --out "$work/x.json"

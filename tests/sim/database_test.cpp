@@ -64,6 +64,16 @@ TEST(Database, RejectsMalformedInput) {
       {"units[0].channels.l_knee.flexion.segments[0].duration_s", "-1"});
   expect_error(wrap_unit(R"("l_knee.flexion": {"segments": [{"amplitude": 10, "duration_s": 0}]})"),
                {"duration_s", "0"});
+  // Durations past kMaxDurationS (600 s) are refused at parse time: an action of 1e308 s made
+  // every later step allocate without bound (issue 18).
+  expect_error(
+      wrap_unit(R"("l_knee.flexion": {"segments": [{"amplitude": 10, "duration_s": 601}]})"),
+      {"segments[0].duration_s", "601", "(0, 600]"});
+  expect_error(wrap_unit(R"("l_knee.flexion": {"segments": [{"silence_s": 1e9}]})"),
+               {"segments[0].silence_s", "(0, 600]"});
+  expect_error(R"({"format": "actionfarm.actions", "version": 1, "units": [],
+                   "actions": [{"name": "a", "duration_s": 1e308, "units": []}]})",
+               {"actions[0].duration_s", "1e+308", "(0, 600]"});
   expect_error(
       wrap_unit(
           R"("l_knee.flexion": {"segments": [{"amplitude": 10, "duration_s": 1, "T": 1.2}]})"),

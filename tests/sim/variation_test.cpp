@@ -103,6 +103,27 @@ TEST(Variation, BadOptionsAreErrors) {
   bad([](VariationOptions& o) { o.gesture_probability = 1.5; }, "variation");
 }
 
+// An action longer than kMaxDurationS is refused by every step before it allocates for it: built
+// from a description, varied (whose idle motion grows with the length) or compiled.
+TEST(Variation, AnActionPastTheLongestDurationIsRefused) {
+  ActionDesc d = *builtin_database().find_action("walk");
+  d.duration_s = kMaxDurationS + 1;
+  Result<Action> b = build_action(builtin_database(), d);
+  ASSERT_FALSE(b.ok());
+  EXPECT_NE(b.error().what().find("(0, 600] s"), std::string::npos) << b.error().what();
+  Action a = built("wave");
+  a.duration_s = 1e9;
+  Result<Action> v = vary(a, 1, VariationOptions{});
+  ASSERT_FALSE(v.ok());
+  EXPECT_NE(v.error().what().find("(0, 600] s"), std::string::npos) << v.error().what();
+  Result<Clip> c = compile(a, CompileOptions{});
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.error().what().find("(0, 600] s"), std::string::npos) << c.error().what();
+  Result<Clip> fast = compile(built("wave"), CompileOptions{.fps = 1e6});
+  ASSERT_FALSE(fast.ok());
+  EXPECT_NE(fast.error().what().find("(0, 1000]"), std::string::npos) << fast.error().what();
+}
+
 // Idle parts are never frozen: while one arm waves the legs, the other arm, the trunk, the head
 // and the pelvis move by a degree or more, but by no more than a relaxed stance does.
 TEST(Variation, IdlePartsOfTheBodyMove) {

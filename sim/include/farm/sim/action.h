@@ -35,6 +35,11 @@ enum class RootChannel {
 inline constexpr int kRootChannelCount = 7;
 /// Range of motion of the pelvis channels tilt, obliquity and rotation (deg, symmetric ±).
 inline constexpr std::array<double, 3> kPelvisLimitsDeg{30.0, 20.0, 30.0};
+/// Longest action, segment, sequence or clip that the sim builds, varies or compiles (s): the
+/// corpus spec's `duration_s` maximum. Checked before anything is allocated for it.
+inline constexpr double kMaxDurationS = 600.0;
+/// Highest frame rate compile() samples at (fps).
+inline constexpr double kMaxFps = 1000.0;
 /// True for the channels measured in degrees: the 22 DOFs, root.yaw and the pelvis channels.
 bool is_angle_channel(int channel);
 /// "root.forward", "root.lateral", "root.up", "root.yaw", "root.tilt", "root.obliquity",

@@ -310,46 +310,81 @@ Result<Clip> read_motion_json(const std::filesystem::path& path) {
   if (!parsed.ok()) return parsed.error();
   const json& j = *parsed;
   if (!j.is_object()) return fail(src, "expected a JSON object at the top level");
-  if (j.value("format", "") != "actionfarm.motion")
+  if (!j.contains("format") || !j["format"].is_string() || j["format"] != "actionfarm.motion")
     return fail(src + ": format", "expected \"actionfarm.motion\"");
+  static constexpr std::array<std::string_view, 13> kKeys{
+      "format",  "version",   "name",       "fps",  "frames", "body_height_m", "seed",
+      "mutated", "dof_names", "angles_deg", "root", "labels", "segments"};
+  for (auto it = j.begin(); it != j.end(); ++it)
+    if (std::find(kKeys.begin(), kKeys.end(), it.key()) == kKeys.end())
+      return fail(fmt::format("{}: {}", src, it.key()), "unknown key");
   Clip c;
+  // The field being read, for the error of a missing key or a value of the wrong type.
+  std::string_view field = "version";
+  int i1 = -1, i2 = -1;
+  auto where = [&] {
+    std::string w = fmt::format("{}: {}", src, field);
+    if (i1 >= 0) w += fmt::format("[{}]", i1);
+    if (i2 >= 0) w += fmt::format("[{}]", i2);
+    return w;
+  };
   try {
+    if (j.at("version").get<int>() != 1)
+      return fail(where(), fmt::format("{} is not 1", j.at("version").dump()));
+    field = "name";
     c.name = j.at("name").get<std::string>();
+    field = "fps";
     c.fps = j.at("fps").get<double>();
+    if (!(c.fps > 0.0 && c.fps <= kMaxFps))
+      return fail(where(), fmt::format("{} is outside (0, {}]", c.fps, kMaxFps));
+    field = "frames";
     c.frames = j.at("frames").get<int>();
+    // At most kMaxDurationS of motion, checked before the frames are read.
+    const int max_frames = static_cast<int>(std::floor(kMaxDurationS * c.fps + 1e-9)) + 1;
+    if (c.frames < 1 || c.frames > max_frames)
+      return fail(where(), fmt::format("{} is outside [1, {}] ({} s at {} fps)", c.frames,
+                                       max_frames, kMaxDurationS, c.fps));
+    field = "body_height_m";
     c.height_m = j.at("body_height_m").get<double>();
-    c.seed = j.at("seed").get<std::uint64_t>();
-    c.mutated = j.at("mutated").get<bool>();
-    if (!(c.fps > 0.0) || !std::isfinite(c.fps))
-      return fail(src + ": fps", fmt::format("{} must be > 0", c.fps));
-    if (c.frames < 1) return fail(src + ": frames", fmt::format("{} must be ≥ 1", c.frames));
     if (!(c.height_m > 0.0) || !std::isfinite(c.height_m))
-      return fail(src + ": body_height_m", fmt::format("{} must be > 0", c.height_m));
+      return fail(where(), fmt::format("{} must be > 0", c.height_m));
+    field = "seed";
+    c.seed = j.at("seed").get<std::uint64_t>();
+    field = "mutated";
+    c.mutated = j.at("mutated").get<bool>();
+    field = "dof_names";
     const json& names = j.at("dof_names");
-    if (names.size() != kDofCount) return fail(src + ": dof_names", "expected 22 names");
-    for (int d = 0; d < kDofCount; ++d)
-      if (names[d].get<std::string>() != dofs()[d].name)
-        return fail(fmt::format("{}: dof_names[{}]", src, d),
-                    fmt::format("'{}' where '{}' was expected", names[d].get<std::string>(),
-                                dofs()[d].name));
+    if (!names.is_array() || names.size() != kDofCount) return fail(where(), "expected 22 names");
+    for (i1 = 0; i1 < kDofCount; ++i1)
+      if (names[i1].get<std::string>() != dofs()[i1].name)
+        return fail(where(), fmt::format("'{}' where '{}' was expected",
+                                         names[i1].get<std::string>(), dofs()[i1].name));
+    i1 = -1;
+    field = "angles_deg";
     const json& angles = j.at("angles_deg");
+    field = "root";
     const json& root = j.at("root");
-    if (static_cast<int>(angles.size()) != c.frames || static_cast<int>(root.size()) != c.frames)
+    if (!angles.is_array() || !root.is_array() || static_cast<int>(angles.size()) != c.frames ||
+        static_cast<int>(root.size()) != c.frames)
       return fail(src + ": angles_deg", fmt::format("expected {} frames", c.frames));
+    c.angles_deg.reserve(static_cast<std::size_t>(c.frames) * kDofCount);
+    c.root.reserve(static_cast<std::size_t>(c.frames));
     for (int k = 0; k < c.frames; ++k) {
-      if (angles[k].size() != kDofCount)
-        return fail(fmt::format("{}: angles_deg[{}]", src, k), "expected 22 angles");
-      for (int d = 0; d < kDofCount; ++d) {
+      field = "angles_deg";
+      i1 = k;
+      if (!angles[k].is_array() || angles[k].size() != kDofCount)
+        return fail(where(), "expected 22 angles");
+      for (i2 = 0; i2 < kDofCount; ++i2) {
         // Every clip we write is clamped into the DOFs' ranges (compile(), retarget()).
-        const double v = angles[k][d].get<double>();
-        if (auto e = check_dof_range(d, v, fmt::format("{}: angles_deg[{}][{}]", src, k, d), 1e-9))
-          return *e;
+        const double v = angles[k][i2].get<double>();
+        if (auto e = check_dof_range(i2, v, where(), 1e-9)) return *e;
         c.angles_deg.push_back(v);
       }
+      i2 = -1;
+      field = "root";
       // Version 1 files written before the pelvis channels have 4 values per frame.
-      if (root[k].size() != 4 && root[k].size() != 7)
-        return fail(fmt::format("{}: root[{}]", src, k),
-                    fmt::format("expected 4 or 7 values, found {}", root[k].size()));
+      if (!root[k].is_array() || (root[k].size() != 4 && root[k].size() != 7))
+        return fail(where(), fmt::format("expected 4 or 7 values, found {}", root[k].size()));
       RootState r;
       r.position_m = Vec3(root[k].at(0).get<double>(), root[k].at(1).get<double>(),
                           root[k].at(2).get<double>());
@@ -359,39 +394,48 @@ Result<Clip> read_motion_json(const std::filesystem::path& path) {
         r.obliquity_deg = root[k].at(5).get<double>();
         r.rotation_deg = root[k].at(6).get<double>();
         const std::array<double, 3> pel{r.tilt_deg, r.obliquity_deg, r.rotation_deg};
-        for (int i = 0; i < 3; ++i)
-          if (!(std::abs(pel[i]) <= kPelvisLimitsDeg[i] + 1e-9))
-            return fail(fmt::format("{}: root[{}][{}]", src, k, 4 + i),
+        for (int q = 0; q < 3; ++q)
+          if (!(std::abs(pel[q]) <= kPelvisLimitsDeg[q] + 1e-9))
+            return fail(fmt::format("{}: root[{}][{}]", src, k, 4 + q),
                         fmt::format("{} = {} deg is outside its range ±{} deg",
-                                    channel_name(kDofCount + 4 + i), pel[i], kPelvisLimitsDeg[i]));
+                                    channel_name(kDofCount + 4 + q), pel[q], kPelvisLimitsDeg[q]));
       }
       c.root.push_back(r);
     }
+    field = "labels";
+    i1 = 0;
     for (const json& l : j.at("labels")) {
       FrameLabel fl{l.at("action").get<std::string>(), l.at("begin_frame").get<int>(),
                     l.at("end_frame").get<int>()};
       if (fl.begin_frame < 0 || fl.end_frame <= fl.begin_frame || fl.end_frame > c.frames)
-        return fail(fmt::format("{}: labels[{}]", src, c.labels.size()),
-                    fmt::format("frames [{}, {}) are not a span of [0, {})", fl.begin_frame,
-                                fl.end_frame, c.frames));
+        return fail(where(), fmt::format("frames [{}, {}) are not a span of [0, {})",
+                                         fl.begin_frame, fl.end_frame, c.frames));
       c.labels.push_back(std::move(fl));
+      ++i1;
     }
-    for (const json& s : j.at("segments")) {
+    field = "segments";
+    i1 = 0;
+    for (const json& sj : j.at("segments")) {
       SegmentRecord r;
-      r.channel = s.at("dof").get<std::string>();
-      r.kind = s.at("kind").get<std::string>();
-      r.begin_s = s.at("begin").get<double>();
-      r.end_s = s.at("end").get<double>();
-      r.shape = s.at("shape").get<std::string>();
-      r.unit = s.at("unit").get<std::string>();
-      r.action = s.at("action").get<std::string>();
-      r.T = s.value("T", 0.0);
-      r.amplitude = s.contains("amplitude_deg") ? s["amplitude_deg"].get<double>()
-                                                : s.value("amplitude_m", 0.0);
+      r.channel = sj.at("dof").get<std::string>();
+      r.kind = sj.at("kind").get<std::string>();
+      r.begin_s = sj.at("begin").get<double>();
+      r.end_s = sj.at("end").get<double>();
+      r.shape = sj.at("shape").get<std::string>();
+      r.unit = sj.at("unit").get<std::string>();
+      r.action = sj.at("action").get<std::string>();
+      r.T = sj.value("T", 0.0);
+      r.amplitude = sj.contains("amplitude_deg") ? sj["amplitude_deg"].get<double>()
+                                                 : sj.value("amplitude_m", 0.0);
       c.segments.push_back(std::move(r));
+      ++i1;
     }
   } catch (const json::exception& e) {
-    return fail(src, fmt::format("malformed motion JSON: {}", e.what()));
+    // nlohmann's own words without its "[json.exception.type_error.302] " prefix.
+    std::string_view what = e.what();
+    if (const std::size_t k = what.find("] "); what.starts_with("[json.") && k != what.npos)
+      what.remove_prefix(k + 2);
+    return fail(where(), fmt::format("malformed motion JSON: {}", what));
   }
   c.rates_deg_s.assign(c.angles_deg.size(), 0.0);
   return c;

@@ -183,11 +183,11 @@ bad_motion() {  # bad_motion NAME PYTHON-STATEMENT-ON-j
     "$work/kick.json" "$work/$1.json"
 }
 bad_motion m_fps "j['fps'] = 0"
-expect_error 2 "m_fps.json: fps: 0 must be > 0" render --motion "$work/m_fps.json" --out "$work/r"
+expect_error 2 "m_fps.json: fps: 0 is outside (0, 1000]" render --motion "$work/m_fps.json" --out "$work/r"
 bad_motion m_h "j['body_height_m'] = -1.5"
 expect_error 2 "m_h.json: body_height_m: -1.5 must be > 0" pose --motion "$work/m_h.json" --frame 0 --out "$work/x.glb"
 bad_motion m_frames "j['frames'] = 0"
-expect_error 2 "m_frames.json: frames: 0 must be ≥ 1" cameras --motion "$work/m_frames.json" --out "$work/c"
+expect_error 2 "m_frames.json: frames: 0 is outside [1, " cameras --motion "$work/m_frames.json" --out "$work/c"
 bad_motion m_angle "j['angles_deg'][2][3] = 400"
 expect_error 2 "m_angle.json: angles_deg[2][3]: l_shoulder.flexion = 400 deg is outside its range [-60, 180] deg" render --motion "$work/m_angle.json" --out "$work/r"
 bad_motion m_label "j['labels'][0]['end_frame'] = 500"

@@ -1,9 +1,11 @@
 // Synchronisation (Eq. 6–7), mutation (§4), determinism.
 
 #include <cmath>
+#include <functional>
 #include <set>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <farm/base/io.h>
 #include <farm/base/rng.h>
@@ -223,6 +225,38 @@ std::string motion_bytes(const std::string& action, std::uint64_t seed) {
   Result<std::string> bytes = read_file(path);
   EXPECT_TRUE(bytes.ok());
   return bytes.ok() ? *bytes : "";
+}
+
+// Our own motion JSON is read back with errors that name the field, never exceptions, and a
+// file describing more than kMaxDurationS of motion is refused before its frames are read.
+TEST(MotionJson, BadFilesAreErrorsNamingTheField) {
+  const nlohmann::json good = nlohmann::json::parse(motion_bytes("walk", 3));
+  const std::string path = ::testing::TempDir() + "/bad_motion.json";
+  auto expect = [&](const std::function<void(nlohmann::json&)>& change,
+                    std::initializer_list<const char*> needles) {
+    nlohmann::json j = good;
+    change(j);
+    ASSERT_TRUE(write_file_atomic(path, j.dump()).ok());
+    Result<Clip> c = read_motion_json(path);
+    ASSERT_FALSE(c.ok()) << *needles.begin();
+    const std::string msg = c.error().what();
+    EXPECT_EQ(msg.find('\n'), std::string::npos) << msg;
+    EXPECT_EQ(msg.find("[json.exception"), std::string::npos) << "no library internals: " << msg;
+    for (const char* n : needles) EXPECT_NE(msg.find(n), std::string::npos) << n << " in " << msg;
+  };
+  expect([](nlohmann::json& j) { j["version"] = 2; }, {"version", "2 is not 1"});
+  expect([](nlohmann::json& j) { j["colour"] = 1; }, {"colour", "unknown key"});
+  expect([](nlohmann::json& j) { j["fps"] = 1e308; }, {"fps", "(0, 1000]"});
+  expect([](nlohmann::json& j) { j["frames"] = 200000; }, {"frames", "200000", "600 s"});
+  expect([](nlohmann::json& j) { j["angles_deg"][3][5] = "x"; },
+         {"angles_deg[3][5]", "type must be number, but is string"});
+  expect([](nlohmann::json& j) { j.erase("seed"); }, {"seed", "not found"});
+  expect([](nlohmann::json& j) { j["root"][2] = 7; }, {"root[2]", "expected 4 or 7 values"});
+  expect([](nlohmann::json& j) { j["labels"][0]["end_frame"] = "z"; },
+         {"labels[0]", "type must be number"});
+  // The good file itself reads back.
+  ASSERT_TRUE(write_file_atomic(path, good.dump()).ok());
+  EXPECT_TRUE(read_motion_json(path).ok());
 }
 
 TEST(Determinism, SameSeedSameBytesOtherSeedOtherBytes) {

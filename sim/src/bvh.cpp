@@ -459,10 +459,19 @@ class Parser : TokenCursor {
     const Token& ft = tokens_[pos_ - 1];
     if (!(frame_time > 0.0))
       return error_at(ft, fmt::format("the frame time must be > 0 s, found {}", frame_time));
+    if (!(frame_time >= 1.0 / kMaxFps))
+      return error_at(ft, fmt::format("the frame time {} s is below 1/{} s (at most {} fps)",
+                                      frame_time, kMaxFps, kMaxFps));
     double fps = 1.0 / frame_time;
     const double rounded = std::round(fps);
     if (rounded > 0.0 && std::abs(fps - rounded) <= kFpsSnap * rounded) fps = rounded;
     clip.fps = fps;
+    // At most kMaxDurationS of motion (checked before any frame is read).
+    const int max_frames = static_cast<int>(std::floor(kMaxDurationS * fps + 1e-9)) + 1;
+    if (clip.frames > max_frames)
+      return error_at(frames_token_,
+                      fmt::format("Frames: {} is more than {} s at {} fps ({} frames)", clip.frames,
+                                  kMaxDurationS, fps, max_frames));
     const Token* t = peek();
     if (t != nullptr && t->line == ft.line)
       return error_at(*t, fmt::format("unexpected {} after the frame time (frames start on the "

@@ -228,9 +228,17 @@ class Reader : TokenCursor {
     if (Status s = number("the frame time in seconds", dt); !s.ok()) return s;
     if (!(dt > 0))
       return error_at(*dt_token, fmt::format("Frame Time: {} s must be > 0", dt_token->text));
+    if (!(dt >= 1.0 / kMaxFps))
+      return error_at(*dt_token, fmt::format("Frame Time: {} s is below 1/{} s (at most {} fps)",
+                                             dt_token->text, kMaxFps, kMaxFps));
     double fps = 1.0 / dt;
     if (std::abs(fps - std::round(fps)) <= kFpsSnap * fps) fps = std::round(fps);
     m.fps = fps;
+    // At most kMaxDurationS of motion, checked before the frames are reserved and read.
+    const int max_frames = static_cast<int>(std::floor(kMaxDurationS * fps + 1e-9)) + 1;
+    if (n > max_frames)
+      return error_at(*count, fmt::format("Frames: {} is more than {} s at {} fps ({} frames)", n,
+                                          kMaxDurationS, fps, max_frames));
 
     const std::size_t per = static_cast<std::size_t>(m.value_count);
     std::vector<double> values;

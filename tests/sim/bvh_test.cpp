@@ -528,6 +528,26 @@ TEST(Bvh, TruncatedFilesNameTheLineWhereTheyEnd) {
   EXPECT_NE(r.error().message.find("5 of the 6 frames"), std::string::npos) << r.error().what();
 }
 
+// A rate above kMaxFps or more than kMaxDurationS of frames is refused before any frame is read
+// (a Frame Time of 1e-300 was read as 1e300 fps and passed on to cameras and render).
+TEST(Bvh, RatesAndLengthsPastTheMaximaAreRefused) {
+  const std::string text = bvh_text(random_clip(54, 6, 30.0, 1.75));
+  const std::size_t ft = text.find("Frame Time:");
+  ASSERT_NE(ft, std::string::npos);
+  std::string fast = text;
+  fast.replace(ft, text.find('\n', ft) - ft, "Frame Time: 1e-300");
+  Result<Clip> r = parse_bvh(fast, "test.bvh");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().what().find("at most 1000 fps"), std::string::npos) << r.error().what();
+  std::string lng = text;
+  const std::size_t fr = text.find("Frames:");
+  lng.replace(fr, text.find('\n', fr) - fr, "Frames: 2000000000");
+  r = parse_bvh(lng, "test.bvh");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().what().find("more than 600 s at 30 fps"), std::string::npos)
+      << r.error().what();
+}
+
 TEST(Bvh, WrongJointNameNamesTheToken) {
   const std::string text = bvh_text(one_frame_clip(52));
   for (const char* bad : {"l_kne", "r_knee"}) {  // unknown, and a known joint in the wrong place

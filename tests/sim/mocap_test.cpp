@@ -313,6 +313,10 @@ TEST(MocapReader, MalformedFilesGiveAnErrorNamingTheLine) {
       {"truncated in the hierarchy", good.substr(0, good.find("End Site")), 10,
        "the file ends inside joint 'Chest'"},
       {"zero frame time", replaced("0.0333333", "0"), 18, "must be > 0"},
+      // Rates and lengths past kMaxFps and kMaxDurationS, refused before anything is reserved.
+      {"frame time of 1e-300 s", replaced("0.0333333", "1e-300"), 18, "at most 1000 fps"},
+      {"two billion frames", replaced("Frames: 2", "Frames: 2000000000"), 17,
+       "more than 600 s at 30 fps"},
   };
   for (const Malformed& c : cases) {
     Result<BvhMotion> m = parse_bvh_motion(c.text, "bad.bvh");

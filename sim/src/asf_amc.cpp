@@ -687,8 +687,9 @@ std::string lower(std::string s) {
 Result<BvhMotion> parse_asf_amc(std::string_view asf_text, std::string_view asf_source,
                                 std::string_view amc_text, std::string_view amc_source,
                                 const AsfReadOptions& options) {
-  if (!(options.fps > 0) || !std::isfinite(options.fps))
-    return fail(std::string(amc_source), fmt::format("fps = {} must be > 0", options.fps));
+  if (!(options.fps > 0 && options.fps <= kMaxFps))
+    return fail(std::string(amc_source),
+                fmt::format("fps = {} is outside (0, {}]", options.fps, kMaxFps));
   if (options.scale_m < 0 || !std::isfinite(options.scale_m))
     return fail(std::string(amc_source),
                 fmt::format("scale {} m per unit must be > 0 (or 0 to take it from the ASF)",

@@ -353,6 +353,9 @@ TEST(AsfAmcReader, MalformedInputNamesFileLineAndValue) {
   o.fps = 0;
   EXPECT_NE(parse_asf_amc(asf, "test.asf", amc, "test.amc", o).error().what().find("fps = 0"),
             std::string::npos);
+  o.fps = 1e6;  // above kMaxFps
+  EXPECT_NE(parse_asf_amc(asf, "test.asf", amc, "test.amc", o).error().what().find("(0, 1000]"),
+            std::string::npos);
 }
 
 TEST(AsfAmcReader, SizesAboveTheLimitsAreRefusedBeforeAllocating) {

@@ -6,6 +6,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <tuple>
 
 #include <fmt/format.h>
 
@@ -17,6 +18,9 @@ namespace farm::camera {
 namespace {
 
 constexpr int kMaxResolutionPx = 16384;
+// Longest focal length, in multiples of the image's larger side: a field of view of 0.57°, a
+// 2400 mm lens on a full-frame sensor.
+constexpr double kMaxFocalPerSide = 100.0;
 
 // Newton on the 2-D distortion map: quadratic convergence takes a handful of steps from the
 // distorted point; the cap only matters for pathological coefficients.
@@ -165,14 +169,32 @@ Status Intrinsics::validate(std::string_view context) const {
     return fail(ctx + ".height_px",
                 fmt::format("height {} px must be in (0, {}]", height_px, kMaxResolutionPx));
   }
+  const double max_focal = kMaxFocalPerSide * std::max(width_px, height_px);
   for (const auto& [value, name] : {std::pair{fx_px, "fx_px"}, std::pair{fy_px, "fy_px"}}) {
     if (Status s = check_finite(value, ctx + "." + name, "focal length"); !s) return s;
     if (value <= 0) {
       return fail(ctx + "." + name, fmt::format("focal length {} px must be > 0", value));
     }
+    if (value > max_focal) {
+      return fail(
+          ctx + "." + name,
+          fmt::format("focal length {} px is more than {} × the image's larger side ({} px)", value,
+                      kMaxFocalPerSide, max_focal));
+    }
   }
   if (Status s = check_finite(cx_px, ctx + ".cx_px", "principal point"); !s) return s;
   if (Status s = check_finite(cy_px, ctx + ".cy_px", "principal point"); !s) return s;
+  // The principal point lies within one image size of the image (an off-axis lens shifts it;
+  // farther than that is a unit or sign mistake).
+  for (const auto& [value, size, name] :
+       {std::tuple{cx_px, width_px, "cx_px"}, std::tuple{cy_px, height_px, "cy_px"}}) {
+    if (value < -size || value > 2.0 * size) {
+      return fail(ctx + "." + name,
+                  fmt::format("principal point {} px is outside [−{}, {}] (one image size around "
+                              "the image)",
+                              value, size, 2 * size));
+    }
+  }
   const Distortion& d = distortion;
   for (const auto& [value, name] :
        {std::pair{d.k1, "k1"}, std::pair{d.k2, "k2"}, std::pair{d.p1, "p1"}, std::pair{d.p2, "p2"},

@@ -212,6 +212,14 @@ TEST(IntrinsicsTest, ValidateRejectsBadFocal) {
   in.fx_px = 400;
   in.fy_px = -1;
   expect_error(in.validate("clips[3].camera"), "clips[3].camera.fy_px", "-1");
+  // Absurd but finite values are refused too (issue 18: fx = 1e308 was accepted).
+  in.fy_px = 400;
+  in.fx_px = 1e308;
+  expect_error(in.validate(), "camera.fx_px", "more than 100 × the image's larger side");
+  in.fx_px = 100.0 * 320;  // the longest lens is fine
+  EXPECT_TRUE(in.validate());
+  in.cx_px = 1e9;
+  expect_error(in.validate(), "camera.cx_px", "principal point 1000000000 px is outside");
 }
 
 TEST(IntrinsicsTest, ValidateRejectsBadResolution) {

@@ -173,6 +173,14 @@ bool parse_junction_strategy(std::string_view name, JunctionStrategy& out) {
   return false;
 }
 
+Status check_duration(double duration_s, std::string_view context) {
+  if (duration_s > 0 && duration_s <= kMaxDurationS) return Ok{};
+  return fail(std::string(context),
+              fmt::format("duration {} s is outside (0, {}] s", duration_s, kMaxDurationS));
+}
+
+int max_frames(double fps) { return static_cast<int>(std::floor(kMaxDurationS * fps + 1e-9)) + 1; }
+
 Status check_limits(const Action& action, std::string_view context) {
   for (int d = 0; d < kDofCount; ++d) {
     double lo = 0, hi = 0;

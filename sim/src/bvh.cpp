@@ -467,11 +467,10 @@ class Parser : TokenCursor {
     if (rounded > 0.0 && std::abs(fps - rounded) <= kFpsSnap * rounded) fps = rounded;
     clip.fps = fps;
     // At most kMaxDurationS of motion (checked before any frame is read).
-    const int max_frames = static_cast<int>(std::floor(kMaxDurationS * fps + 1e-9)) + 1;
-    if (clip.frames > max_frames)
+    if (clip.frames > max_frames(fps))
       return error_at(frames_token_,
                       fmt::format("Frames: {} is more than {} s at {} fps ({} frames)", clip.frames,
-                                  kMaxDurationS, fps, max_frames));
+                                  kMaxDurationS, fps, max_frames(fps)));
     const Token* t = peek();
     if (t != nullptr && t->line == ft.line)
       return error_at(*t, fmt::format("unexpected {} after the frame time (frames start on the "

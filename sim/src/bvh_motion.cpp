@@ -235,10 +235,9 @@ class Reader : TokenCursor {
     if (std::abs(fps - std::round(fps)) <= kFpsSnap * fps) fps = std::round(fps);
     m.fps = fps;
     // At most kMaxDurationS of motion, checked before the frames are reserved and read.
-    const int max_frames = static_cast<int>(std::floor(kMaxDurationS * fps + 1e-9)) + 1;
-    if (n > max_frames)
+    if (n > max_frames(fps))
       return error_at(*count, fmt::format("Frames: {} is more than {} s at {} fps ({} frames)", n,
-                                          kMaxDurationS, fps, max_frames));
+                                          kMaxDurationS, fps, max_frames(fps)));
 
     const std::size_t per = static_cast<std::size_t>(m.value_count);
     std::vector<double> values;

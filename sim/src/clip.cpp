@@ -48,9 +48,7 @@ Result<Clip> compile(const Action& action, const CompileOptions& opt) {
     return fail("fps", fmt::format("fps = {} is outside (0, {}]", opt.fps, kMaxFps));
   if (!(opt.height_m > 0))
     return fail("height_m", fmt::format("height {} m must be > 0", opt.height_m));
-  if (!(action.duration_s > 0 && action.duration_s <= kMaxDurationS))
-    return fail(action.name, fmt::format("duration {} s is outside (0, {}] s", action.duration_s,
-                                         kMaxDurationS));
+  if (Status d = check_duration(action.duration_s, action.name); !d.ok()) return d.error();
   Clip clip;
   clip.name = action.name;
   clip.fps = opt.fps;
@@ -340,10 +338,9 @@ Result<Clip> read_motion_json(const std::filesystem::path& path) {
     field = "frames";
     c.frames = j.at("frames").get<int>();
     // At most kMaxDurationS of motion, checked before the frames are read.
-    const int max_frames = static_cast<int>(std::floor(kMaxDurationS * c.fps + 1e-9)) + 1;
-    if (c.frames < 1 || c.frames > max_frames)
+    if (c.frames < 1 || c.frames > max_frames(c.fps))
       return fail(where(), fmt::format("{} is outside [1, {}] ({} s at {} fps)", c.frames,
-                                       max_frames, kMaxDurationS, c.fps));
+                                       max_frames(c.fps), kMaxDurationS, c.fps));
     field = "body_height_m";
     c.height_m = j.at("body_height_m").get<double>();
     if (!(c.height_m > 0.0) || !std::isfinite(c.height_m))

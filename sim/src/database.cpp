@@ -102,9 +102,7 @@ std::optional<Error> parse_segment(const json& j, const std::string& ctx, Segmen
   if (r.has("silence_s")) {
     out.kind = SegmentKind::kSilence;
     FARM_TRY(r.number("silence_s", out.duration_s, true));
-    if (!(out.duration_s > 0 && out.duration_s <= kMaxDurationS))
-      return fail(r.field("silence_s"),
-                  fmt::format("duration {} s is outside (0, {}] s", out.duration_s, kMaxDurationS));
+    if (Status s = check_duration(out.duration_s, r.field("silence_s")); !s.ok()) return s.error();
     return r.finish();
   }
   out.kind = SegmentKind::kActionlet;
@@ -116,9 +114,7 @@ std::optional<Error> parse_segment(const json& j, const std::string& ctx, Segmen
   if (!parse_shape(shape, out.shape))
     return fail(r.field("shape"),
                 fmt::format("unknown shape '{}' (half_sine, minimum_jerk)", shape));
-  if (!(out.duration_s > 0 && out.duration_s <= kMaxDurationS))
-    return fail(r.field("duration_s"),
-                fmt::format("duration {} s is outside (0, {}] s", out.duration_s, kMaxDurationS));
+  if (Status s = check_duration(out.duration_s, r.field("duration_s")); !s.ok()) return s.error();
   if (!(out.T > 0 && out.T < 1))
     return fail(r.field("T"), fmt::format("T = {} is outside (0, 1)", out.T));
   if (out.amplitude == 0)
@@ -232,9 +228,7 @@ std::optional<Error> parse_action(const json& j, const std::string& ctx, ActionD
   FARM_TRY(r.string("name", out.name, true));
   FARM_TRY(r.string("description", out.description, false));
   FARM_TRY(r.number("duration_s", out.duration_s, true));
-  if (!(out.duration_s > 0 && out.duration_s <= kMaxDurationS))
-    return fail(r.field("duration_s"),
-                fmt::format("duration {} s is outside (0, {}] s", out.duration_s, kMaxDurationS));
+  if (Status s = check_duration(out.duration_s, r.field("duration_s")); !s.ok()) return s.error();
   FARM_TRY(r.boolean("locomotion", out.locomotion));
   if (r.has("mirror_probability")) {
     FARM_TRY(r.number("mirror_probability", out.mirror_probability, true));
@@ -455,9 +449,10 @@ Result<Database> load_database(const std::filesystem::path& path) {
 }
 
 Result<Action> build_action(const Database& db, const ActionDesc& desc) {
-  if (!(desc.duration_s > 0 && desc.duration_s <= kMaxDurationS))
-    return fail(desc.context.empty() ? desc.name : desc.context + ".duration_s",
-                fmt::format("duration {} s is outside (0, {}] s", desc.duration_s, kMaxDurationS));
+  if (Status s = check_duration(desc.duration_s,
+                                desc.context.empty() ? desc.name : desc.context + ".duration_s");
+      !s.ok())
+    return s.error();
   Action out;
   out.name = desc.name;
   out.duration_s = desc.duration_s;

@@ -330,6 +330,18 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
   for (const UnitUse& u : desc.uses)
     if (std::find(used.begin(), used.end(), u.unit) == used.end()) used.push_back(u.unit);
 
+  // A factor that would carry an authored extreme past its joint's limit stops at the limit (for
+  // every channel scaled with it): a squat's knee authored at 145° of 150 reaches its full depth
+  // as often as real squatters do, where redrawing such draws left only the shallower ones (sim
+  // median 124°, dev set 137–150°). cap[g] is the largest factor of scale group g.
+  std::array<double, kChannelCount> cap;
+  cap.fill(1e300);
+  for (const std::string& name : used)
+    for (const ChannelDesc& ch : db.find_unit(name)->channels) {
+      const int g = scale_channel(ch.channel);
+      cap[g] = std::min(cap[g], limit_factor(ch));
+    }
+
   const int total_attempts = opt.max_attempts * 6;
   for (int attempt = 0; attempt < total_attempts; ++attempt) {
     // After max_attempts draws at full strength, halve it every max_attempts draws.
@@ -346,15 +358,7 @@ Result<Mutated> mutate(const Database& db, const ActionDesc& desc, std::uint64_t
     for (int c = 0; c < kChannelCount; ++c) scale[c] = 1.0;
     for (int c = 0; c < kChannelCount; ++c)
       if (norm_channel(c) == c) scale[c] = 1.0 + jitter(rng, s * opt.amplitude_jitter);
-    // A factor that would carry an authored extreme past its joint's limit stops at the limit
-    // (for every channel scaled with it): a squat's knee authored at 145° of 150 reaches its
-    // full depth as often as real squatters do, where redrawing such draws left only the
-    // shallower ones (sim median 124°, dev set 137–150°).
-    for (const std::string& name : used)
-      for (const ChannelDesc& ch : db.find_unit(name)->channels) {
-        const int g = scale_channel(ch.channel);
-        scale[g] = std::min(scale[g], std::max(1.0, limit_factor(ch)));
-      }
+    for (int c = 0; c < kChannelCount; ++c) scale[c] = std::min(scale[c], cap[c]);
     for (int c = 0; c < kChannelCount; ++c) scale[c] = scale[scale_channel(c)];
 
     for (const std::string& name : used) {

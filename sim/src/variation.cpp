@@ -68,6 +68,11 @@ Segment silence(double b, double e, double v, const Segment& like) {
 Segment actionlet(double b, double e, double from, double to, double T, const Segment& like) {
   return piece_segment(b, e, from, to, T, like);
 }
+// From `from` to `to` over [b, e]: an actionlet with shape T, or a silence where they are equal.
+Segment move_or_hold(double b, double e, double from, double to, double T, const Segment& like) {
+  return std::abs(to - from) < 1e-9 ? silence(b, e, from, like)
+                                    : actionlet(b, e, from, to, T, like);
+}
 
 // Share of the turning-point jitter that a locomotion action's channels take (pass 5).
 constexpr double kGaitJitter = 0.3;
@@ -259,10 +264,7 @@ int add_weight_shifts(Action& out, double amplitude_deg, double step_probability
   // labelled like `label`, or a silence where v is the current value.
   auto piece = [&](std::size_t i, double t0, double t1, double v, double T, const Segment& label) {
     v = std::clamp(v, lo[i], hi[i]);
-    if (std::abs(v - cur[i]) < 1e-9)
-      segs[i].push_back(silence(t0, t1, cur[i], label));
-    else
-      segs[i].push_back(actionlet(t0, t1, cur[i], v, T, label));
+    segs[i].push_back(move_or_hold(t0, t1, cur[i], v, T, label));
     cur[i] = v;
   };
   // Every active channel to its target over [t, t1], with one T (a weight shift).
@@ -399,10 +401,7 @@ int add_arm_gestures(Action& out, double probability, Pcg32& rng) {
       const double T = rng.uniform(0.35, 0.65);
       for (std::size_t i = 0; i < arm.size(); ++i) {
         const double v = std::clamp(target[i], lo[i], hi[i]);
-        if (std::abs(v - cur[i]) < 1e-9)
-          segs[i].push_back(silence(t, t + d, cur[i], like));
-        else
-          segs[i].push_back(actionlet(t, t + d, cur[i], v, T, like));
+        segs[i].push_back(move_or_hold(t, t + d, cur[i], v, T, like));
         cur[i] = v;
       }
       t += d;
@@ -498,9 +497,7 @@ Result<Action> vary(const Action& action, std::uint64_t seed, const VariationOpt
       !in(o.standing_turn_deg, 0, 30) || !in(o.weight_shift_deg, 0, 10) ||
       !in(o.step_probability, 0, 1) || !in(o.step_deg, 0, 15) || !in(o.gesture_probability, 0, 1))
     return fail("variation", "jitters outside their ranges (sim/README.md, \"Variation\")");
-  if (!(action.duration_s > 0 && action.duration_s <= kMaxDurationS))
-    return fail(action.name, fmt::format("duration {} s is outside (0, {}] s", action.duration_s,
-                                         kMaxDurationS));
+  if (Status d = check_duration(action.duration_s, action.name); !d.ok()) return d.error();
   VariationReport local;
   VariationReport& rep = report ? *report : local;
   rep = {};

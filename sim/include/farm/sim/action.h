@@ -40,6 +40,11 @@ inline constexpr std::array<double, 3> kPelvisLimitsDeg{30.0, 20.0, 30.0};
 inline constexpr double kMaxDurationS = 600.0;
 /// Highest frame rate compile() samples at (fps).
 inline constexpr double kMaxFps = 1000.0;
+/// An error naming `context` unless 0 < duration_s ≤ kMaxDurationS.
+Status check_duration(double duration_s, std::string_view context);
+/// Frames of kMaxDurationS at `fps` (the frame count compile() gives an action that long): the
+/// most a motion file at that rate may announce.
+int max_frames(double fps);
 /// True for the channels measured in degrees: the 22 DOFs, root.yaw and the pelvis channels.
 bool is_angle_channel(int channel);
 /// "root.forward", "root.lateral", "root.up", "root.yaw", "root.tilt", "root.obliquity",
